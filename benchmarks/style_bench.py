@@ -1,28 +1,34 @@
 """Style-based IK (Grochow et al. 2004) against plain IK, on held-out CMU motion.
 
-Sparse tracking: both CMU walks are retargeted onto op3 with the full mapping; a prior is
-learned from one (131_01, "start, walk, stop") and its left/right mirror image
-(:func:`robot_ik.mocap.augment.mirror_motion`: a mirrored walk is still a walk), and the
-other (02_01, a walk) is tracked frame by frame, warm-started as in teleop, from three
-points only (head and both hands). The score is the mean error of every body origin of op3
-against the full retarget, for
+Sparse tracking: both shared CMU walks (131_01 "start, walk, stop" and 02_01 "walk") are
+retargeted onto op3 with the full mapping. A prior is learned from one clip and its
+left/right mirror image (:func:`robot_ik.mocap.augment.mirror_motion`: a mirrored walk is
+still a walk), and the other clip is tracked as a sequence (each frame's solve starts from
+the previous frame's pose, as in teleop) from three points only (head and both hands). The
+score is the mean error of every body origin of op3 against the full retarget, for
 
 * plain IK with a rest-pose posture task (:func:`robot_ik.retarget.sparse.sparse_tasks`
   without a prior), and
-* the same point tasks with a :class:`~robot_ik.ik.StyleTask` of the PCA (keeping 99 % and
-  99.9 % of the variance) and the SGPLVM prior, and of the PCA prior of the unmirrored walk.
+* the same point tasks with a :class:`~robot_ik.ik.StyleTask` of the PCA and of the SGPLVM
+  prior.
 
-Each method runs at every weight of a sweep (its weight against the point tasks) and is
-reported at its best weight; the weights are chosen on the test clip for every method alike,
-and the whole sweep is in the results. The run is repeated with the clips' roles swapped
-(``sparse_reverse``).
+**No setting is chosen on the test clip.** Every setting of every method (plain IK's
+posture weight; the prior's weight, the PCA's kept variance, the SGPLVM's latent
+dimension) is chosen by cross-validation on the training clip alone: the training clip is
+cut into ``CV_FOLDS`` contiguous parts, and for each part a prior is learned from the
+other parts (and their mirror images) and the held-out part is tracked; the setting with
+the lowest mean error over the parts is then used with a prior learned from the whole
+training clip on the test clip. The test clip's errors at every setting of the grid are
+reported beside it (``test_by_setting``) only to show how far the chosen setting is from
+the best one in hindsight. Both role assignments run (``sparse``: train 131_01, test 02_01;
+``sparse_reverse``: train 02_01, test 131_01).
 
 Human figure: the 02_01 skeleton as a MuJoCo figure (ball joints), a PCA prior over its
 frames; one walk frame's right hand is dragged 10 cm forward with the feet and the root
 held. Plain IK (posture toward the frame's pose) against the prior: the pose's NLL under
 the prior, and how many joints move by more than 2°.
 
-Also the SGPLVM fit time for the training frames and the median time of a solve.
+Also the fit times and the median and 90th percentile of a solve.
 ``--bundle`` writes the bundled prior ``robot_ik/data/prior_op3_walk.npz`` (PCA, both
 walks). Results: ``benchmarks/results/style_bench.json``.
 """
@@ -35,10 +41,11 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -67,7 +74,8 @@ BUNDLED = REPO / "robot_ik" / "data" / "prior_op3_walk.npz"
 TRAIN, TEST = "cmu_131_01_walk_3dsmax.bvh", "cmu_02_01_walk.bvh"
 POINTS = ("head", "l_hand", "r_hand")
 PLAIN_WEIGHTS = (0.0003, 0.001, 0.003, 0.01, 0.03)
-STYLE_WEIGHTS = (0.0002, 0.0003, 0.0005, 0.001, 0.003)
+STYLE_WEIGHTS = (0.0001, 0.0003, 0.001, 0.003)
+CV_FOLDS = 2
 
 
 def full_retarget(robot: Robot, clip: str | Motion) -> tuple[np.ndarray, Calibration]:
@@ -119,60 +127,125 @@ def track(
     }
 
 
-def sweep(
+@dataclass(frozen=True)
+class Setting:
+    """One point of a method's grid: the soft task's weight and the prior's settings."""
+
+    method: str  # "plain", "pca" or "sgplvm"
+    weight: float
+    variance_kept: float | None = None
+    latent_dim: int | None = None
+
+    @property
+    def key(self) -> str:
+        extra = {"pca": f" kept={self.variance_kept}", "sgplvm": f" d={self.latent_dim}"}
+        return f"w={self.weight}{extra.get(self.method, '')}"
+
+    def fit(self, robot: Robot, examples: list[np.ndarray]) -> StylePrior | None:
+        if self.method == "plain":
+            return None
+        if self.method == "pca":
+            return StylePrior.fit(
+                examples, robot=robot, method="pca", variance_kept=float(self.variance_kept or 0)
+            )
+        return StylePrior.fit(
+            examples, robot=robot, method="sgplvm", latent_dim=int(self.latent_dim or 3)
+        )
+
+    def tasks(self, robot: Robot, cal: Calibration, prior: StylePrior | None) -> list[Task]:
+        if prior is None:
+            return sparse_tasks(robot, cal, posture_weight=self.weight)
+        return [StyleTask(prior, weight=self.weight)]
+
+    def prior_key(self) -> tuple[str, float | None, int | None]:
+        return (self.method, self.variance_kept, self.latent_dim)
+
+
+GRIDS = {
+    "plain": tuple(Setting("plain", w) for w in PLAIN_WEIGHTS),
+    "pca": tuple(
+        Setting("pca", w, variance_kept=v) for v in (0.9, 0.99, 0.999) for w in STYLE_WEIGHTS
+    ),
+    "sgplvm": tuple(Setting("sgplvm", w, latent_dim=d) for d in (2, 3, 5) for w in STYLE_WEIGHTS),
+}
+
+
+def evaluate(
     robot: Robot,
+    grid: tuple[Setting, ...],
+    examples: list[np.ndarray],
     Q: np.ndarray,
     cal: Calibration,
-    soft: Callable[[float], list[Task]],
-    weights: tuple[float, ...],
+    *,
+    every: int,
+) -> dict[str, dict[str, float]]:
+    """Track ``Q`` with a prior learned from ``examples`` at every setting of ``grid``."""
+    priors: dict[tuple[str, float | None, int | None], StylePrior | None] = {}
+    out = {}
+    for s in grid:
+        if s.prior_key() not in priors:
+            priors[s.prior_key()] = s.fit(robot, examples)
+        out[s.key] = track(robot, Q, cal, s.tasks(robot, cal, priors[s.prior_key()]), every=every)
+    return out
+
+
+def cross_validate(
+    robot: Robot,
+    grid: tuple[Setting, ...],
+    Q: np.ndarray,
+    Qm: np.ndarray,
+    cal: Calibration,
+    *,
+    every: int,
+) -> dict[str, float]:
+    """Mean body error [mm] per setting over ``CV_FOLDS`` contiguous held-out parts of ``Q``
+    (each tracked with a prior of the other parts and their mirror images ``Qm``)."""
+    cuts = np.linspace(0, len(Q), CV_FOLDS + 1).astype(int)
+    errors: dict[str, list[float]] = {s.key: [] for s in grid}
+    for a, b in itertools.pairwise(cuts):
+        keep = np.r_[0:a, b : len(Q)]
+        runs = evaluate(robot, grid, [Q[keep], Qm[keep]], Q[a:b], cal, every=every)
+        for k, r in runs.items():
+            errors[k].append(r["body_error_mm"])
+    return {k: float(np.mean(v)) for k, v in errors.items()}
+
+
+def method_case(
+    robot: Robot,
+    grid: tuple[Setting, ...],
+    train: tuple[np.ndarray, np.ndarray, Calibration],
+    test: tuple[np.ndarray, Calibration],
     *,
     every: int,
 ) -> dict[str, Any]:
-    """``track`` at every weight; the best weight's result (with its ``weight``) and all."""
-    runs = {w: track(robot, Q, cal, soft(w), every=every) for w in weights}
-    best = min(runs, key=lambda w: runs[w]["body_error_mm"])
-    return runs[best] | {
-        "weight": best,
-        "body_error_mm_by_weight": {str(w): r["body_error_mm"] for w, r in runs.items()},
+    """One method: the setting chosen by cross-validation on ``train``, its test result."""
+    Q, Qm, cal_train = train
+    cv = cross_validate(robot, grid, Q, Qm, cal_train, every=every)
+    chosen = next(s for s in grid if s.key == min(cv, key=lambda k: cv[k]))
+    t0 = time.perf_counter()
+    prior = chosen.fit(robot, [Q, Qm])
+    fit_s = time.perf_counter() - t0
+    runs = evaluate(robot, grid, [Q, Qm], test[0], test[1], every=every)
+    return runs[chosen.key] | {
+        "setting": chosen.key,
+        "fit_s": fit_s,
+        "components": getattr(getattr(prior, "_model", None), "k", None),
+        "cv_error_mm_by_setting": cv,
+        "test_error_mm_by_setting": {k: r["body_error_mm"] for k, r in runs.items()},
+        "best_in_hindsight": min(runs, key=lambda k: runs[k]["body_error_mm"]),
     }
 
 
 def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, Any]:
     robot = Robot.load("op3")
     train = read_bvh(DATA / train_clip)
-    Qtr = [full_retarget(robot, train)[0], full_retarget(robot, mirror_motion(train))[0]]
+    Q, cal_train = full_retarget(robot, train)
+    Qm = full_retarget(robot, mirror_motion(train))[0]
     Qte, cal = full_retarget(robot, test_clip)
-    out: dict[str, Any] = {
-        "train": train_clip,
-        "test": test_clip,
-        "train_frames": sum(map(len, Qtr)),
-    }
-    t0 = time.perf_counter()
-    priors = {"pca": StylePrior.fit(Qtr, robot=robot, method="pca")}
-    out["pca_fit_s"] = time.perf_counter() - t0
-    priors["pca_999"] = StylePrior.fit(Qtr, robot=robot, method="pca", variance_kept=0.999)
-    priors["pca_unmirrored"] = StylePrior.fit(Qtr[0], robot=robot, method="pca")
-    t0 = time.perf_counter()
-    priors["sgplvm"] = StylePrior.fit(Qtr, robot=robot, method="sgplvm")
-    out["sgplvm_fit_s"] = time.perf_counter() - t0
-    out["plain"] = sweep(
-        robot,
-        Qte,
-        cal,
-        lambda w: sparse_tasks(robot, cal, posture_weight=w),
-        PLAIN_WEIGHTS,
-        every=every,
-    )
-    for name, prior in priors.items():
-        out[name] = sweep(
-            robot,
-            Qte,
-            cal,
-            lambda w, p=prior: [StyleTask(p, weight=w)],
-            STYLE_WEIGHTS,
-            every=every,
-        )
-        out[name]["components"] = getattr(prior._model, "k", None)
+    out: dict[str, Any] = {"train": train_clip, "test": test_clip, "train_frames": 2 * len(Q)}
+    for name, grid in GRIDS.items():
+        out[name] = method_case(robot, grid, (Q, Qm, cal_train), (Qte, cal), every=every)
+    for name in GRIDS.keys() - {"plain"}:
         out[f"{name}_ratio"] = out[name]["body_error_mm"] / out["plain"]["body_error_mm"]
     return out
 
