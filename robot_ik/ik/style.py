@@ -163,6 +163,19 @@ class _PCA:
 
 
 @dataclass(frozen=True)
+class _LatentPoint:
+    """The SGPLVM's quantities at one latent point ``x`` for features ``y``."""
+
+    x: FloatArray  # (d,)
+    diff: FloatArray  # (M, d) x - X
+    k: FloatArray  # (M,) kernel vector k(x)
+    Kk: FloatArray  # (M,) K⁻¹ k(x)
+    u: FloatArray  # (D,) W (y - f(x))
+    s2: float  # σ²(x)
+    L: float  # L_IK(x, y)
+
+
+@dataclass(frozen=True)
 class _GP:
     """A fitted SGPLVM (see the module docstring); arrays over the active set."""
 
@@ -183,64 +196,66 @@ class _GP:
         return len(self.mean) + self.X.shape[1] + 1
 
     # ----- the latent cost L_IK(x, y) and its x-gradient
-    def _parts(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    def _point(self, x: FloatArray, y: FloatArray) -> _LatentPoint:
+        """Everything ``L_IK`` and its gradient need at latent ``x``: one kernel vector."""
         diff = x[None, :] - self.X
         k = self.alpha * np.exp(-0.5 * self.gamma * np.einsum("md,md->m", diff, diff))
         Kk = self.Kinv @ k
         s2 = max(self.alpha + 1.0 / self.beta - float(k @ Kk), 1.0 / self.beta)
-        f = self.mean + self.KinvY.T @ k
-        return diff, k, f, s2
+        u = self.w * (y - self.mean - self.KinvY.T @ k)
+        uu = float(u @ u)
+        L = 0.5 * uu / s2 + 0.5 * len(y) * math.log(s2) + 0.5 * float(x @ x)
+        return _LatentPoint(x, diff, k, Kk, u, s2, L)
 
     def cost(self, x: FloatArray, y: FloatArray) -> float:
-        _, _, f, s2 = self._parts(x)
-        u = self.w * (y - f)
-        return 0.5 * float(u @ u) / s2 + 0.5 * len(y) * math.log(s2) + 0.5 * float(x @ x)
+        return self._point(x, y).L
+
+    def _gradient(self, p: _LatentPoint) -> tuple[FloatArray, FloatArray]:
+        """``∂L/∂x`` and the Gauss-Newton matrix of the data term at ``p``."""
+        dk = -self.gamma * p.k[:, None] * p.diff  # (M, d)
+        du = -self.w[:, None] * (self.KinvY.T @ dk)  # ∂u/∂x (D, d)
+        ds2 = -2.0 * p.Kk @ dk  # (d,)
+        uu = float(p.u @ p.u)
+        g = du.T @ p.u / p.s2 + (0.5 * len(p.u) / p.s2 - 0.5 * uu / (p.s2 * p.s2)) * ds2 + p.x
+        H = du.T @ du / p.s2 + np.eye(len(p.x))
+        return g, H
 
     def cost_grad(self, x: FloatArray, y: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         """``L_IK``, ``∂L/∂x`` and the Gauss-Newton matrix of the data term."""
-        diff, k, f, s2 = self._parts(x)
-        D = len(y)
-        dk = -self.gamma * k[:, None] * diff  # (M, d)
-        du = -self.w[:, None] * (self.KinvY.T @ dk)  # ∂u/∂x (D, d)
-        ds2 = -2.0 * (self.Kinv @ k) @ dk  # (d,)
-        u = self.w * (y - f)
-        uu = float(u @ u)
-        L = 0.5 * uu / s2 + 0.5 * D * math.log(s2) + 0.5 * float(x @ x)
-        g = du.T @ u / s2 + (0.5 * D / s2 - 0.5 * uu / (s2 * s2)) * ds2 + x
-        H = du.T @ du / s2 + np.eye(len(x))
-        return L, g, H
+        p = self._point(x, y)
+        return (p.L, *self._gradient(p))
 
-    def argmin(self, y: FloatArray, x0: FloatArray | None, steps: int) -> FloatArray:
-        """A latent ``x`` near ``argmin_x L_IK(x, y)``: ``x0``, or the nearest active
-        example where that is better by more than one nat (so that successive calls do
-        not flip between two minima), then ``steps`` damped Gauss-Newton steps."""
+    def argmin(self, y: FloatArray, x0: FloatArray | None, steps: int) -> _LatentPoint:
+        """A latent point near ``argmin_x L_IK(x, y)``: from ``x0``, or from the nearest
+        active example where that is better by more than one nat (so that successive
+        calls do not flip between two minima), ``steps`` damped Gauss-Newton steps.
+        Each step costs one kernel vector when its full length is accepted."""
         near = self.X[int(np.argmin(((self.Wy - self.w * y) ** 2).sum(axis=1)))]
-        x = near.copy()
-        if x0 is not None and self.cost(x0, y) < self.cost(near, y) + 1.0:
-            x = x0.copy()
+        cur = self._point(near, y)
+        if x0 is not None:
+            warm = self._point(x0, y)
+            if warm.L < cur.L + 1.0:
+                cur = warm
         for _ in range(steps):
-            L, g, H = self.cost_grad(x, y)
+            g, H = self._gradient(cur)
             dx = -np.linalg.solve(H, g)
             t = 1.0
             for _ in range(6):
-                xn = x + t * dx
-                if self.cost(xn, y) < L:
-                    x = xn
+                cand = self._point(cur.x + t * dx, y)
+                if cand.L < cur.L:
+                    cur = cand
                     break
                 t *= 0.5
             else:
                 break
-        return x
+        return cur
 
     def residual(self, y: FloatArray, state: list[FloatArray]) -> tuple[FloatArray, FloatArray]:
-        x = self.argmin(y, state[0] if state else None, self.inner_steps)
-        state[:] = [x]
-        _, _, f, s2 = self._parts(x)
-        s = math.sqrt(s2)
-        D, d = len(y), len(x)
-        r = np.concatenate(
-            [self.w * (y - f) / s, x, [math.sqrt(max(D * math.log(self.beta * s2), 0.0))]]
-        )
+        p = self.argmin(y, state[0] if state else None, self.inner_steps)
+        state[:] = [p.x]
+        s = math.sqrt(p.s2)
+        D, d = len(y), len(p.x)
+        r = np.concatenate([p.u / s, p.x, [math.sqrt(max(D * math.log(self.beta * p.s2), 0.0))]])
         Ry = np.zeros((D + d + 1, D))
         Ry[np.arange(D), np.arange(D)] = self.w / s
         return r, Ry
@@ -249,13 +264,17 @@ class _GP:
         """``min_x L_IK(x, y)`` (solved tightly) and its gradient in ``y``."""
         from scipy.optimize import minimize
 
-        x = self.argmin(y, None, 10)
+        p = self.argmin(y, None, 10)
         res = minimize(
-            lambda z: self.cost_grad(z, y)[:2], x, jac=True, method="BFGS", options={"gtol": 1e-10}
+            lambda z: self.cost_grad(z, y)[:2],
+            p.x,
+            jac=True,
+            method="BFGS",
+            options={"gtol": 1e-10},
         )
-        x = res.x if self.cost(res.x, y) <= self.cost(x, y) else x
-        _, _, f, s2 = self._parts(x)
-        return self.cost(x, y), self.w * self.w * (y - f) / s2
+        tight = self._point(res.x, y)
+        p = tight if tight.L <= p.L else p
+        return p.L, self.w * p.u / p.s2
 
 
 # ----------------------------------------------------------------- SGPLVM fit
