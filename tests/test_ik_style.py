@@ -115,6 +115,44 @@ def test_nll_gradient_matches_finite_differences(method: str) -> None:
     assert np.abs(g[:2]).max() == 0.0  # horizontal base position is not style
 
 
+def test_sgplvm_latent_gradient_matches_finite_differences() -> None:
+    """∂L_IK/∂x of the latent solve (the Gauss-Newton steps' gradient) against central
+    differences, near an active example and far from all, on a well-conditioned GP (the
+    variance ``α + 1/β - kᵀK⁻¹k`` of a fitted toy with a large α loses digits to
+    cancellation, which differences of step 1e-6 amplify)."""
+    from robot_ik.ik.style import _gp_model
+
+    rng = np.random.default_rng(7)
+    M, d, D = 20, 2, 6
+    X = rng.normal(size=(M, d))
+    Yc = rng.normal(size=(M, D))
+    gp = _gp_model(np.zeros(D), X, Yc - Yc.mean(axis=0), np.full(D, 2.0), 1.2, 100.0, 2.0)
+    y = 0.7 * rng.normal(size=D)
+    h = 1e-6
+    for x in (X[4] + 0.05, X.mean(axis=0) + 2.0):
+        _, g, _ = gp.cost_grad(x, y)
+        fd = np.array(
+            [(gp.cost(x + h * e, y) - gp.cost(x - h * e, y)) / (2 * h) for e in np.eye(d)]
+        )
+        assert np.abs(g - fd).max() <= 1e-6 * max(1.0, np.abs(fd).max())
+
+
+def test_sgplvm_latent_solve_descends_and_rests_at_its_minimum() -> None:
+    """The damped Gauss-Newton latent solve lowers L_IK to a stationary point, and started
+    there it stays (a tracking loop's latent does not wander at a still pose)."""
+    robot = Robot.from_xml_string(FIGURE)
+    Q = _figure_examples(robot, 60)
+    prior = StylePrior.fit(Q, robot=robot, method="sgplvm", active=30, max_iter=80)
+    gp = prior._model
+    y = prior.features(robot, Q[11]) + 0.02
+    start = gp.X[0] + 0.3
+    p = gp.argmin(y, start, 200)
+    assert p.L < gp.cost(start, y)
+    assert np.linalg.norm(gp.cost_grad(p.x, y)[1]) < 1e-4
+    again = gp.argmin(y, p.x, 5)
+    assert np.array_equal(again.x, p.x) and again.L == p.L
+
+
 def test_style_task_jacobian_matches_finite_differences() -> None:
     robot = Robot.from_xml_string(FIGURE)
     prior = StylePrior.fit(_figure_examples(robot, 50), robot=robot, method="pca")

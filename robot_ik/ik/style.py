@@ -60,6 +60,8 @@ FloatArray = NDArray[np.float64]
 PriorMethod = Literal["pca", "sgplvm"]
 PRIOR_METHODS = ("pca", "sgplvm")
 _FORMAT = 1
+_LATENT_TOL = 1e-10
+"""Smallest predicted decrease of ``L_IK`` [nat] for which the latent solve takes a step."""
 
 __all__ = [
     "PRIOR_METHODS",
@@ -239,6 +241,8 @@ class _GP:
         for _ in range(steps):
             g, H = self._gradient(cur)
             dx = -np.linalg.solve(H, g)
+            if -float(g @ dx) < _LATENT_TOL:  # at the minimum: no step can lower L
+                break
             t = 1.0
             for _ in range(6):
                 cand = self._point(cur.x + t * dx, y)
