@@ -75,7 +75,8 @@ TRAIN, TEST = "cmu_131_01_walk_3dsmax.bvh", "cmu_02_01_walk.bvh"
 POINTS = ("head", "l_hand", "r_hand")
 PLAIN_WEIGHTS = (0.0003, 0.001, 0.003, 0.01, 0.03)
 STYLE_WEIGHTS = (0.0001, 0.0003, 0.001, 0.003)
-CV_FOLDS = 2
+CV_FOLDS = 4
+FIRST_ITER = 200
 
 
 def full_retarget(robot: Robot, clip: str | Motion) -> tuple[np.ndarray, Calibration]:
@@ -94,8 +95,10 @@ def body_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
 
 def track(
     robot: Robot, Q: np.ndarray, cal: Calibration, soft: list[Task], *, every: int
-) -> dict[str, float]:
-    """Track the three points of every ``every``-th frame of ``Q``; errors vs ``Q``."""
+) -> dict[str, Any]:
+    """Track the three points of every ``every``-th frame of ``Q`` as a sequence (each
+    solve starts from the previous frame's pose; the first, from the rest pose, gets
+    ``FIRST_ITER`` iterations); errors against ``Q``."""
     points = [PositionTask(f, np.zeros(3)) for f in POINTS]
     prob = build_problem(robot, [*points, *soft], q0=cal.q_ref)
     q = cal.q_ref.copy()
@@ -106,24 +109,22 @@ def track(
             t.set_target(robot.frame_pose(Q[i], f)[0])
         prob.q0 = q
         t0 = time.perf_counter()
-        res = solve_problem(prob, method="dls", max_iter=30, pos_tol=1e-3)
+        res = solve_problem(prob, method="dls", max_iter=FIRST_ITER if i == 0 else 30, pos_tol=1e-3)
         times.append(time.perf_counter() - t0)
         q = np.array(res.q)
-        body.append(
-            float(
-                np.linalg.norm(
-                    body_positions(robot, q) - body_positions(robot, Q[i]), axis=1
-                ).mean()
-            )
-        )
+        body.append(np.linalg.norm(body_positions(robot, q) - body_positions(robot, Q[i]), axis=1))
         reach.append(res.position_error)
+    by_body = np.mean(body, axis=0)
+    names = [robot.model.body(b).name for b in range(1, robot.model.nbody)]
     return {
         "frames": len(body),
-        "body_error_mm": 1e3 * float(np.mean(body)),
+        "body_error_mm": 1e3 * float(by_body.mean()),
+        "feet_error_mm": 1e3
+        * float(np.mean([e for n, e in zip(names, by_body, strict=True) if "ank" in n])),
         "point_error_mm": 1e3 * float(np.mean(reach)),
         "point_error_max_mm": 1e3 * float(np.max(reach)),
-        "solve_median_ms": 1e3 * float(np.median(times)),
-        "solve_p90_ms": 1e3 * float(np.percentile(times, 90)),
+        "solve_median_ms": 1e3 * float(np.median(times[1:])),
+        "solve_p90_ms": 1e3 * float(np.percentile(times[1:], 90)),
     }
 
 
@@ -236,6 +237,25 @@ def method_case(
     }
 
 
+def likelihood_shift(
+    robot: Robot, Q: np.ndarray, Qm: np.ndarray, Qte: np.ndarray
+) -> dict[str, float]:
+    """Mean NLL of the true poses under a PCA prior (99 % variance): of each held-out
+    training part under a prior of the other parts, and of the test clip under a prior
+    of the whole training clip. A gap says the test motion is not the examples' motion."""
+    cuts = np.linspace(0, len(Q), CV_FOLDS + 1).astype(int)
+    held = []
+    for a, b in itertools.pairwise(cuts):
+        keep = np.r_[0:a, b : len(Q)]
+        prior = StylePrior.fit([Q[keep], Qm[keep]], robot=robot, method="pca")
+        held += [prior.nll(robot, q) for q in Q[a:b]]
+    prior = StylePrior.fit([Q, Qm], robot=robot, method="pca")
+    return {
+        "nll_training_held_out": float(np.mean(held)),
+        "nll_test": float(np.mean([prior.nll(robot, q) for q in Qte])),
+    }
+
+
 def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, Any]:
     robot = Robot.load("op3")
     train = read_bvh(DATA / train_clip)
@@ -245,8 +265,12 @@ def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -
     out: dict[str, Any] = {"train": train_clip, "test": test_clip, "train_frames": 2 * len(Q)}
     for name, grid in GRIDS.items():
         out[name] = method_case(robot, grid, (Q, Qm, cal_train), (Qte, cal), every=every)
-    for name in GRIDS.keys() - {"plain"}:
+    out["likelihood_shift"] = likelihood_shift(robot, Q, Qm, Qte)
+    # against plain IK at its cross-validated weight, and at its best weight in hindsight
+    plain_best = min(out["plain"]["test_error_mm_by_setting"].values())
+    for name in sorted(GRIDS.keys() - {"plain"}):
         out[f"{name}_ratio"] = out[name]["body_error_mm"] / out["plain"]["body_error_mm"]
+        out[f"{name}_ratio_vs_best_plain"] = out[name]["body_error_mm"] / plain_best
     return out
 
 

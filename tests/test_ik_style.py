@@ -351,3 +351,43 @@ def test_stream_targeter_tracks_head_and_hands_with_the_bundled_prior(mocap_dir:
     assert np.isfinite(q).all() and robot.within_limits(q)
     assert np.mean(errors) < 0.01
     assert np.mean(nll) < prior.nll(robot, cal.q_ref)  # more walk-like than the rest pose
+
+
+def test_default_style_weight_tracks_held_out_frames_of_a_walk(mocap_dir: Path) -> None:
+    """At the default weights of ``sparse_tasks``, a PCA prior of the first part of the
+    CMU walk 02_01 (after its T-pose) fills in the body of the later frames from head and
+    hands far nearer the full retarget than plain IK's rest-pose posture (0.37x measured;
+    0.45x at the weight 0.0005 used before cross-validation chose 0.001)."""
+    from robot_ik.mocap import read_bvh
+    from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate
+    from robot_ik.retarget.sparse import sparse_tasks
+
+    robot = Robot.load("op3")
+    mapping = bundled_mapping("op3")
+    human = HumanMotion.from_motion(read_bvh(mocap_dir / "cmu_02_01_walk.bvh"))
+    cal = calibrate(robot, mapping, human)
+    Q = Retargeter(robot, mapping, cal).retarget(human).configurations(robot)
+    prior = StylePrior.fit(Q[30:200], robot=robot, method="pca")
+    held = Q[200::2]
+    points = ("head", "l_hand", "r_hand")
+    errors = {}
+    for name, soft in (
+        ("plain", sparse_tasks(robot, cal)),
+        ("style", sparse_tasks(robot, cal, prior=prior)),
+    ):
+        tasks = [PositionTask(f, np.zeros(3)) for f in points]
+        prob = build_problem(robot, [*tasks, *soft], q0=held[0])
+        q, body = held[0].copy(), []
+        for truth in held:
+            for t, f in zip(tasks, points, strict=True):
+                t.set_target(robot.frame_pose(truth, f)[0])
+            prob.q0 = q
+            res = solve_problem(prob, method="dls", max_iter=30, pos_tol=1e-3)
+            assert res.position_error < 5e-3
+            q = np.array(res.q)
+            robot.forward(q)
+            pos = np.array(robot.data.xpos[1:])
+            robot.forward(truth)
+            body.append(np.linalg.norm(pos - robot.data.xpos[1:], axis=1).mean())
+        errors[name] = float(np.mean(body))
+    assert errors["style"] < 0.6 * errors["plain"]

@@ -23,12 +23,15 @@ from robot_ik.robot import Robot
 
 __all__ = ["POSTURE_WEIGHT", "STYLE_WEIGHT", "sparse_frames", "sparse_tasks"]
 
-STYLE_WEIGHT = 0.0005
-"""Default weight of the style task against the point tasks (their errors in metres): the
-best of a sweep in ``benchmarks/style_bench.py`` (op3, two CMU walks)."""
+STYLE_WEIGHT = 0.001
+"""Default weight of the style task against the point tasks (their errors in metres).
+``benchmarks/style_bench.py`` chooses each method's settings by cross-validation on the
+training clip only (op3, two CMU walks): for the PCA prior it chose 0.001 with 131_01 as
+the training clip and 0.003 with 02_01."""
 POSTURE_WEIGHT = 0.001
-"""Default weight of the rest-pose posture of plain sparse IK: the best of the same sweep
-(with either walk as the test clip)."""
+"""Default weight of the rest-pose posture of plain sparse IK: the weight the same
+cross-validation chose with 02_01 as the training clip (with 131_01 it chose 0.03, a
+worse weight on the held-out clip)."""
 
 
 def sparse_frames(mapping: RetargetMap, spec: str) -> tuple[str, ...]:
