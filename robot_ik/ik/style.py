@@ -123,7 +123,7 @@ class _Features:
 
 def _up_in_base(quat: FloatArray) -> FloatArray:
     """The world's z axis in the frame of a body with orientation ``quat`` (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in quat)
+    w, x, y, z = quat.tolist()
     n2 = w * w + x * x + y * y + z * z
     # third row of R(quat), i.e. Rᵀ e_z
     return np.array([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]) / n2
@@ -152,7 +152,7 @@ class _PCA:
     def dim(self) -> int:
         return len(self.mean)
 
-    def residual(self, y: FloatArray, _state: list[FloatArray]) -> tuple[FloatArray, FloatArray]:
+    def residual(self, y: FloatArray, _state: _LatentState) -> tuple[FloatArray, FloatArray]:
         A = self.basis.T / np.sqrt(self.var)[:, None]
         return A @ (y - self.mean), A
 
@@ -162,6 +162,24 @@ class _PCA:
         quad = float((y - self.mean) @ (self.basis @ z))
         const = float(np.log(2.0 * math.pi * self.var).sum())
         return 0.5 * (quad + const), self.basis @ z
+
+
+@dataclass
+class _LatentState:
+    """What a tracking loop's latent solve carries from one call to the next."""
+
+    x: FloatArray | None = None  # the last latent minimizer
+    near: int = -1  # the active example nearest the last features
+
+
+def _solve_spd(H: FloatArray, g: FloatArray) -> FloatArray:
+    """``H⁻¹ g`` for a small symmetric positive definite ``H`` (LAPACK ``posv``)."""
+    from scipy.linalg.lapack import dposv
+
+    _, x, info = dposv(H, g)
+    if info != 0:  # not positive definite: the least-squares solution
+        x = np.linalg.lstsq(H, g, rcond=None)[0]
+    return np.asarray(x, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -227,20 +245,32 @@ class _GP:
         p = self._point(x, y)
         return (p.L, *self._gradient(p))
 
-    def argmin(self, y: FloatArray, x0: FloatArray | None, steps: int) -> _LatentPoint:
+    def argmin(
+        self,
+        y: FloatArray,
+        x0: FloatArray | None,
+        steps: int,
+        *,
+        state: _LatentState | None = None,
+    ) -> _LatentPoint:
         """A latent point near ``argmin_x L_IK(x, y)``: from ``x0``, or from the nearest
         active example where that is better by more than one nat (so that successive
         calls do not flip between two minima), ``steps`` damped Gauss-Newton steps.
-        Each step costs one kernel vector when its full length is accepted."""
-        near = self.X[int(np.argmin(((self.Wy - self.w * y) ** 2).sum(axis=1)))]
-        cur = self._point(near, y)
-        if x0 is not None:
-            warm = self._point(x0, y)
-            if warm.L < cur.L + 1.0:
-                cur = warm
+        With a ``state`` of the previous call the nearest example is tried only when it
+        is another one than then. Each step costs one kernel vector when its full length
+        is accepted."""
+        i = int(np.argmin(((self.Wy - self.w * y) ** 2).sum(axis=1)))
+        fresh = x0 is None or state is None or state.near != i
+        if state is not None:
+            state.near = i
+        cur = self._point(self.X[i] if x0 is None else x0, y)
+        if x0 is not None and fresh:
+            near = self._point(self.X[i], y)
+            if near.L + 1.0 <= cur.L:
+                cur = near
         for _ in range(steps):
             g, H = self._gradient(cur)
-            dx = -np.linalg.solve(H, g)
+            dx = -_solve_spd(H, g)
             if -float(g @ dx) < _LATENT_TOL:  # at the minimum: no step can lower L
                 break
             t = 1.0
@@ -254,9 +284,9 @@ class _GP:
                 break
         return cur
 
-    def residual(self, y: FloatArray, state: list[FloatArray]) -> tuple[FloatArray, FloatArray]:
-        p = self.argmin(y, state[0] if state else None, self.inner_steps)
-        state[:] = [p.x]
+    def residual(self, y: FloatArray, state: _LatentState) -> tuple[FloatArray, FloatArray]:
+        p = self.argmin(y, state.x, self.inner_steps, state=state)
+        state.x = p.x
         s = math.sqrt(p.s2)
         D, d = len(y), len(p.x)
         r = np.concatenate([p.u / s, p.x, [math.sqrt(max(D * math.log(self.beta * p.s2), 0.0))]])
@@ -706,7 +736,7 @@ class StyleTask(WriterTask):
             raise InputError(f"a StyleTask needs a StylePrior, got {type(prior).__name__}")
         self.prior = prior
         self.weight = check_weight(weight)
-        self._latent: list[FloatArray] = []  # the last inner minimizer (SGPLVM warm start)
+        self._latent = _LatentState()  # the last inner minimizer (SGPLVM warm start)
 
     @property
     def dim(self) -> int:
