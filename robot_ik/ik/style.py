@@ -168,8 +168,12 @@ class _PCA:
 class _LatentState:
     """What a tracking loop's latent solve carries from one call to the next."""
 
-    x: FloatArray | None = None  # the last latent minimizer
+    point: _LatentPoint | None = None  # the last latent minimizer
     near: int = -1  # the active example nearest the last features
+
+    @property
+    def x(self) -> FloatArray | None:
+        return None if self.point is None else self.point.x
 
 
 def _solve_spd(H: FloatArray, g: FloatArray) -> FloatArray:
@@ -190,9 +194,26 @@ class _LatentPoint:
     diff: FloatArray  # (M, d) x - X
     k: FloatArray  # (M,) kernel vector k(x)
     Kk: FloatArray  # (M,) K⁻¹ k(x)
+    f: FloatArray  # (D,) GP mean f(x)
     u: FloatArray  # (D,) W (y - f(x))
     s2: float  # σ²(x)
     L: float  # L_IK(x, y)
+
+
+def _scored(
+    x: FloatArray,
+    diff: FloatArray,
+    k: FloatArray,
+    Kk: FloatArray,
+    f: FloatArray,
+    s2: float,
+    y: FloatArray,
+    w: FloatArray,
+) -> _LatentPoint:
+    """The latent point with its kernel quantities, ``u = W (y - f)`` and ``L_IK``."""
+    u = w * (y - f)
+    L = 0.5 * float(u @ u) / s2 + 0.5 * len(y) * math.log(s2) + 0.5 * float(x @ x)
+    return _LatentPoint(x, diff, k, Kk, f, u, s2, L)
 
 
 @dataclass(frozen=True)
@@ -222,10 +243,11 @@ class _GP:
         k = self.alpha * np.exp(-0.5 * self.gamma * np.einsum("md,md->m", diff, diff))
         Kk = self.Kinv @ k
         s2 = max(self.alpha + 1.0 / self.beta - float(k @ Kk), 1.0 / self.beta)
-        u = self.w * (y - self.mean - self.KinvY.T @ k)
-        uu = float(u @ u)
-        L = 0.5 * uu / s2 + 0.5 * len(y) * math.log(s2) + 0.5 * float(x @ x)
-        return _LatentPoint(x, diff, k, Kk, u, s2, L)
+        return _scored(x, diff, k, Kk, self.mean + self.KinvY.T @ k, s2, y, self.w)
+
+    def _rescored(self, p: _LatentPoint, y: FloatArray) -> _LatentPoint:
+        """The point ``p`` (its kernel quantities depend on ``x`` only) for features ``y``."""
+        return _scored(p.x, p.diff, p.k, p.Kk, p.f, p.s2, y, self.w)
 
     def cost(self, x: FloatArray, y: FloatArray) -> float:
         return self._point(x, y).L
@@ -256,14 +278,17 @@ class _GP:
         """A latent point near ``argmin_x L_IK(x, y)``: from ``x0``, or from the nearest
         active example where that is better by more than one nat (so that successive
         calls do not flip between two minima), ``steps`` damped Gauss-Newton steps.
-        With a ``state`` of the previous call the nearest example is tried only when it
-        is another one than then. Each step costs one kernel vector when its full length
-        is accepted."""
+        With a ``state`` of the previous call (whose point is ``x0``) the nearest example
+        is tried only when it is another one than then, and the kernel vector at ``x0``
+        is reused. Each step costs one kernel vector when its full length is accepted."""
         i = int(np.argmin(((self.Wy - self.w * y) ** 2).sum(axis=1)))
         fresh = x0 is None or state is None or state.near != i
         if state is not None:
             state.near = i
-        cur = self._point(self.X[i] if x0 is None else x0, y)
+        if x0 is not None and state is not None and state.point is not None and x0 is state.point.x:
+            cur = self._rescored(state.point, y)
+        else:
+            cur = self._point(self.X[i] if x0 is None else x0, y)
         if x0 is not None and fresh:
             near = self._point(self.X[i], y)
             if near.L + 1.0 <= cur.L:
@@ -286,7 +311,7 @@ class _GP:
 
     def residual(self, y: FloatArray, state: _LatentState) -> tuple[FloatArray, FloatArray]:
         p = self.argmin(y, state.x, self.inner_steps, state=state)
-        state.x = p.x
+        state.point = p
         s = math.sqrt(p.s2)
         D, d = len(y), len(p.x)
         r = np.concatenate([p.u / s, p.x, [math.sqrt(max(D * math.log(self.beta * p.s2), 0.0))]])
