@@ -137,13 +137,37 @@ def test_sgplvm_latent_gradient_matches_finite_differences() -> None:
         assert np.abs(g - fd).max() <= 1e-6 * max(1.0, np.abs(fd).max())
 
 
+def test_sgplvm_reused_latent_point_equals_a_fresh_evaluation() -> None:
+    """A tracking loop reuses the kernel quantities of its last latent point for the next
+    features: the rescored point's residual and cost are those evaluated afresh."""
+    from robot_ik.ik.style import _gp_model, _LatentState
+
+    rng = np.random.default_rng(8)
+    M, d, D = 20, 2, 6
+    X = rng.normal(size=(M, d))
+    Yc = rng.normal(size=(M, D))
+    gp = _gp_model(np.zeros(D), X, Yc - Yc.mean(axis=0), np.full(D, 2.0), 1.2, 100.0, 2.0)
+    state = _LatentState()
+    y = 0.5 * rng.normal(size=D)
+    for _ in range(5):
+        gp.residual(y, state)
+        assert state.point is not None
+        y = y + 0.05 * rng.normal(size=D)
+        again, fresh = gp._rescored(state.point, y), gp._point(state.point.x, y)
+        assert np.allclose(again.u, fresh.u, rtol=0, atol=1e-12)
+        assert again.L == pytest.approx(fresh.L, rel=1e-12)
+
+
 def test_sgplvm_latent_solve_descends_and_rests_at_its_minimum() -> None:
     """The damped Gauss-Newton latent solve lowers L_IK to a stationary point, and started
     there it stays (a tracking loop's latent does not wander at a still pose)."""
+    from robot_ik.ik.style import _GP
+
     robot = Robot.from_xml_string(FIGURE)
     Q = _figure_examples(robot, 60)
     prior = StylePrior.fit(Q, robot=robot, method="sgplvm", active=30, max_iter=80)
     gp = prior._model
+    assert isinstance(gp, _GP)
     y = prior.features(robot, Q[11]) + 0.02
     start = gp.X[0] + 0.3
     p = gp.argmin(y, start, 200)
