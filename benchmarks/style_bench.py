@@ -28,7 +28,8 @@ frames; one walk frame's right hand is dragged 10 cm forward with the feet and t
 held. Plain IK (posture toward the frame's pose) against the prior: the pose's NLL under
 the prior, and how many joints move by more than 2°.
 
-Also the fit times and the median and 90th percentile of a solve.
+Also the fit times and the median and 90th percentile of a solve, in the scored run and in
+``TIME_REPEATS`` repeats of the chosen setting (the shared host's load comes and goes).
 ``--bundle`` writes the bundled prior ``robot_ik/data/prior_op3_walk.npz`` (PCA, both
 walks). Results: ``benchmarks/results/style_bench.json``.
 """
@@ -76,6 +77,7 @@ POINTS = ("head", "l_hand", "r_hand")
 PLAIN_WEIGHTS = (0.0003, 0.001, 0.003, 0.01, 0.03)
 STYLE_WEIGHTS = (0.0001, 0.0003, 0.001, 0.003)
 CV_FOLDS = 4
+TIME_REPEATS = 3
 FIRST_ITER = 200
 
 
@@ -227,7 +229,14 @@ def method_case(
     prior = chosen.fit(robot, [Q, Qm])
     fit_s = time.perf_counter() - t0
     runs = evaluate(robot, grid, [Q, Qm], test[0], test[1], every=every)
+    # the shared host's load comes and goes: the chosen setting's solve times, repeated
+    repeats = [
+        track(robot, test[0], test[1], chosen.tasks(robot, test[1], prior), every=every)
+        for _ in range(TIME_REPEATS)
+    ]
     return runs[chosen.key] | {
+        "solve_median_ms_repeats": [r["solve_median_ms"] for r in repeats],
+        "solve_p90_ms_repeats": [r["solve_p90_ms"] for r in repeats],
         "setting": chosen.key,
         "fit_s": fit_s,
         "components": getattr(getattr(prior, "_model", None), "k", None),
