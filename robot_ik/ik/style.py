@@ -29,8 +29,10 @@ base, a figure's root) are left out: where the body stands is not style. The Jac
   ``r = [W(y - f(x*))/σ(x*); x*; √(D ln(β σ²(x*)))]`` with ``½‖r‖² = L_IK + const``, and
   its Jacobian the ``y`` part only: at the inner minimum ``x*`` the terms through ``x``
   vanish (envelope theorem), so ``rᵀ ∂r/∂q`` is the exact gradient of the profile
-  ``min_x L_IK``. Each evaluation moves ``x*`` by a few Gauss-Newton steps from the
-  previous one (and from the nearest active example), so a tracking loop pays little.
+  ``min_x L_IK``. Each evaluation moves ``x*`` by a damped Gauss-Newton step from the
+  previous one, whose kernel vector it reuses (or from the nearest active example when
+  that example changed and is better by a nat), so a tracking loop pays about one kernel
+  vector per IK iteration.
 
 :class:`StyleTask` puts a prior into any IK problem (``optimize``, ``dls``, the second
 level of ``nullspace`` via ``solve(..., secondary=[...])``) with a weight.
