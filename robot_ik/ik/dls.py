@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from scipy.linalg.lapack import dposv
 
 from robot_ik.errors import InputError
+from robot_ik.ik import kernel
 from robot_ik.ik.loop import MAX_STEP, ClampedStep, LocalOutcome, Step, iterate
 from robot_ik.ik.problem import IKProblem
 
@@ -181,6 +182,10 @@ class DLSRule:
         return dls_normal(
             A, b, self.damping, self.adaptive, self.eps2, self.lambda_max, deficient=deficient
         )
+
+    def kernel_params(self) -> tuple[int, float, bool, float, float]:
+        """The rule for the compiled step (:func:`robot_ik.ik.kernel.normal_solve`)."""
+        return kernel.RULE_DLS, self.damping, self.adaptive, self.eps2, self.lambda_max
 
     def _buffers(self, n: int) -> tuple[FloatArray, FloatArray]:
         """``(damping + λ_max) I`` and a work matrix, both ``n × n``, made once per size."""

@@ -10,7 +10,10 @@ loop: it sees a task only through :meth:`~robot_ik.ik.tasks.Task.write_error` an
 :meth:`~robot_ik.ik.tasks.Task.write_jacobian`.
 
 The step of ``dls`` and ``pinv`` is :class:`ClampedStep`: a linear rule (:class:`LinearRule`)
-on the normal equations with joint clamping.
+on the normal equations with joint clamping. Its :meth:`ClampedStep.advance` takes the
+whole iteration after the tasks' rows (the step, its bound and the integration) in one
+compiled call (:func:`robot_ik.ik.kernel.advance`); a step of another method is a plain
+function, and the loop bounds and integrates its ``dq`` itself (:func:`advancer`).
 """
 
 from __future__ import annotations
@@ -22,10 +25,14 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from robot_ik.ik.problem import IKProblem, active_index
+from robot_ik.ik import kernel
+from robot_ik.ik.problem import IKProblem
 
 FloatArray = NDArray[np.float64]
 Step = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
+#: ``advance(q, max_step)``: the next iterate after a step from ``q`` (the tasks' rows
+#: written at ``q``), or ``None`` when the step is not finite.
+Advance = Callable[[FloatArray, float], FloatArray | None]
 
 #: Default bound on ``‖dq‖₂`` per iteration [rad or m] of the Jacobian methods.
 MAX_STEP = 0.5
@@ -35,10 +42,12 @@ PATIENCE = 8
 __all__ = [
     "MAX_STEP",
     "PATIENCE",
+    "Advance",
     "ClampedStep",
     "LinearRule",
     "LocalOutcome",
     "Step",
+    "advancer",
     "clamp_normal",
     "clamp_step",
     "iterate",
@@ -58,6 +67,11 @@ class LinearRule(Protocol):
 
     def normal(self, A: FloatArray, b: FloatArray, *, deficient: bool = False) -> FloatArray | None:
         """``dq`` (n,) from ``A`` (n, n) and ``b`` (n,), or ``None``."""
+        ...
+
+    def kernel_params(self) -> tuple[int, float, bool, float, float]:
+        """The rule for the compiled step: ``(code, damping, adaptive, ε², λ_max)``
+        with ``code`` one of :data:`robot_ik.ik.kernel.RULE_DLS` / ``RULE_PINV``."""
         ...
 
 
@@ -106,9 +120,9 @@ def iterate(
             ``max_iter - 1`` iterations, then one more from its result, without
             evaluating that result twice.
     """
-    e, J = problem.primary.e, problem.primary.Ja
-    ev, jac, integ = problem.evaluate_errors, problem.evaluate_jacobian, problem.integrate
-    sqrt = math.sqrt
+    e = problem.primary.e
+    ev, jac = problem.evaluate_errors, problem.evaluate_jacobian
+    advance = advancer(problem, step)
     frame_tasks = problem.frame_tasks
     settling = settle_tol is not None and max_iter >= 2
     limit = max_iter - 1 if settling else max_iter
@@ -144,17 +158,36 @@ def iterate(
                 q = best_q
                 ev(q)
         jac()
-        dq = step(J, e, q)
-        m = sqrt(float(dq.dot(dq)))
-        if not m < 1e300:  # NaN or inf: never take the step
+        nxt = advance(q, max_step)
+        if nxt is None:  # NaN or inf: never take the step
             break
-        if m > max_step:
-            dq *= max_step / m
-        q = integ(q, dq)
+        q = nxt
         it += 1
     if not converged and before >= 0.0 and settle_tol is not None:
         converged = before - best <= settle_tol * before
     return LocalOutcome(best_q, converged, best_pe, best_re, it, best)
+
+
+def advancer(problem: IKProblem, step: Step) -> Advance:
+    """The loop's ``advance(q, max_step)`` for ``step``: its own :meth:`~ClampedStep.advance`
+    when it has one (the compiled step), else ``q ⊕ dq`` with ``dq = step(J, e, q)``
+    scaled to ``‖dq‖₂ ≤ max_step`` and the result clipped into the limits."""
+    own: Advance | None = getattr(step, "advance", None)
+    if own is not None:
+        return own
+    e, J, integ = problem.primary.e, problem.primary.Ja, problem.integrate
+    sqrt = math.sqrt
+
+    def advance(q: FloatArray, max_step: float) -> FloatArray | None:
+        dq = step(J, e, q)
+        m = sqrt(float(dq.dot(dq)))
+        if not m < 1e300:  # NaN or inf
+            return None
+        if m > max_step:
+            dq *= max_step / m
+        return integ(q, dq)
+
+    return advance
 
 
 def clamp_step(
@@ -257,67 +290,62 @@ def clamp_normal(
 
 
 class ClampedStep:
-    """The step ``dq = rule(J, -e)`` with joint clamping (:func:`clamp_step`; on a tall
-    ``J``, :func:`clamp_normal` on ``JᵀJ`` formed once, with ``rule.normal``), for
-    :func:`iterate`. Owns its normal-equation buffers (one problem, one solve at a time).
+    """The step ``dq = rule(J, -e)`` with joint clamping, for :func:`iterate`.
+
+    The arithmetic is :func:`robot_ik.ik.kernel.advance`, one compiled call: on a tall
+    ``J`` the rule on ``JᵀJ`` formed once and :func:`clamp_normal`'s re-solves on its
+    blocks, else the rule on ``J`` and :func:`clamp_step`'s (those two functions are the
+    same rules in Python). :meth:`advance` also bounds the step and integrates it; called,
+    the object returns the step ``dq`` alone. Owns its buffers (one problem, one solve at
+    a time).
     """
 
     def __init__(self, problem: IKProblem, rule: LinearRule) -> None:
         self.problem = problem
         self.rule = rule
-        self.limited = bool(problem.limited.any())
-        # Where the active dofs sit in q (scalar robots): a slice or a list; else None.
-        index = active_index(problem.active_dofs) if problem.scalar else None
-        self.index: slice | list[int] | None = (
-            index if index is None or isinstance(index, slice) else list(index.tolist())
-        )
-        self.lower: list[float] = problem.lower.tolist()
-        self.upper: list[float] = problem.upper.tolist()
+        self.scalar = problem.scalar
+        stack = problem.primary
+        self.J, self.e = stack.J, stack.e
+        dofs = problem.active_dofs
         n = problem.na
-        m = problem.dim
-        self.tall = m > n
-        self.rank = problem.primary.rank
-        self.deficient = self.rank < n
-        self.A = np.zeros((n, n))
-        self.b = np.zeros(n)
-        self.v = np.zeros(m)
+        # Row 0: where each active dof's coordinate sits in what the kernel integrates
+        # (q itself on scalar robots, else the active values); row 1: its column in J.
+        self.index = np.ascontiguousarray(
+            np.stack([dofs if problem.scalar else np.arange(n), dofs]), dtype=np.int64
+        )
+        self.bounds = np.ascontiguousarray(np.stack([problem.lower, problem.upper]))
+        code, damping, adaptive, eps2, lambda_max = rule.kernel_params()
+        params = np.zeros(kernel.PARAMS)
+        params[kernel.P_RULE] = code
+        params[kernel.P_DAMPING] = damping
+        params[kernel.P_ADAPTIVE] = float(adaptive)
+        params[kernel.P_EPS2] = eps2
+        params[kernel.P_LAMBDA_MAX] = lambda_max
+        params[kernel.P_RANK] = stack.rank
+        params[kernel.P_LIMITED] = float(problem.limited.any())
+        params[kernel.P_ALL_ACTIVE] = float(problem.all_active)
+        self.params = params
+        self.dq = np.zeros(n)
+
+    def advance(self, q: FloatArray, max_step: float) -> FloatArray | None:
+        """The next iterate ``clip(q ⊕ dq)`` with ``‖dq‖₂ ≤ max_step``, or ``None`` when
+        the step is not finite."""
+        if self.scalar:
+            out: FloatArray = kernel.advance(
+                self.J, self.e, q, self.index, self.bounds, self.params, max_step, self.dq
+            )
+            return out if out.size else None
+        theta = self.problem.active_values(q)
+        out = kernel.advance(
+            self.J, self.e, theta, self.index, self.bounds, self.params, max_step, self.dq
+        )
+        return self.problem.integrate(q, self.dq.copy()) if out.size else None
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
-        v = np.negative(e, out=self.v)
-        rule = self.rule
-        if self.tall:  # the same step as rule.solve, keeping JᵀJ for the clamping
-            JT = J.T
-            A = JT.dot(J, out=self.A)
-            b = JT.dot(v, out=self.b)
-            x = rule.normal(A, b, deficient=self.deficient)
-            dq = np.zeros(len(b)) if x is None else x
-        else:
-            dq = rule.solve(J, v)
-        if not self.limited:
-            return dq
-        th = self.theta(q)
-        # Plain Python on a handful of floats: cheaper than numpy's per-call overhead.
-        for d, t, lo_i, hi_i in zip(dq.tolist(), th, self.lower, self.upper, strict=True):
-            y = t + d
-            if y < lo_i or y > hi_i:
-                break
-        else:
-            return dq
-        lo = [a - t for a, t in zip(self.lower, th, strict=True)]
-        hi = [a - t for a, t in zip(self.upper, th, strict=True)]
-        if self.tall:
-            return clamp_normal(self.A, self.b, dq, lo, hi, self.normal)
-        return clamp_step(J, v, dq, np.array(lo), np.array(hi), rule.solve)
-
-    def normal(self, A: FloatArray, b: FloatArray) -> FloatArray | None:
-        """The rule on the normal equations of the free joints' columns, told whether
-        they are singular by construction (more of them than the rank bound)."""
-        return self.rule.normal(A, b, deficient=self.rank < A.shape[0])
-
-    def theta(self, q: FloatArray) -> list[float]:
-        """The active dofs' values at ``q`` as floats."""
-        index = self.index
-        if index is None:
-            return list(self.problem.active_values(q).tolist())
-        ql: list[float] = q.tolist()
-        return ql[index] if isinstance(index, slice) else [ql[i] for i in index]
+        """The clamped step ``dq`` (na,) at ``q`` from the problem's stacked rows (``J``
+        and ``e`` must be the problem's own buffers), unbounded."""
+        if J is not self.problem.primary.Ja or e is not self.e:
+            raise ValueError("ClampedStep works on its problem's own J and e buffers")
+        x = q if self.scalar else self.problem.active_values(q)
+        kernel.advance(self.J, self.e, x, self.index, self.bounds, self.params, math.inf, self.dq)
+        return self.dq.copy()

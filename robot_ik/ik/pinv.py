@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv
 
+from robot_ik.ik import kernel
 from robot_ik.ik.loop import MAX_STEP, ClampedStep, LocalOutcome, Step, iterate
 from robot_ik.ik.problem import IKProblem
 
@@ -74,6 +75,10 @@ class PinvRule:
         """``A⁻¹ b`` for ``A = JᵀJ`` (:func:`pinv_normal`; ``deficient`` changes nothing:
         LU finds out itself)."""
         return pinv_normal(A, b)
+
+    def kernel_params(self) -> tuple[int, float, bool, float, float]:
+        """The rule for the compiled step (:func:`robot_ik.ik.kernel.normal_solve`)."""
+        return kernel.RULE_PINV, 0.0, False, 0.0, 0.0
 
 
 def make_step(problem: IKProblem) -> Step:

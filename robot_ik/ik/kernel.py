@@ -1,0 +1,291 @@
+"""The compiled arithmetic of one iteration of the Jacobian methods' loop (numba).
+
+:func:`advance` is the one kernel: from the stacked error ``e`` (m,) and Jacobian ``J``
+(m, nv) that the tasks wrote into the loop's buffers (whatever the tasks are), it forms
+the normal equations of the active columns, solves them with the method's linear rule
+(damped least squares or the pseudo-inverse), clamps the joints that would cross their
+limits and re-solves over the others (Baerlocher & Boulic 2004), bounds ``‖dq‖₂``, and
+integrates the hinge and slide coordinates with the clip into the limits. It does in one
+call what :class:`~robot_ik.ik.loop.ClampedStep` and :meth:`IKProblem.integrate
+<robot_ik.ik.problem.IKProblem.integrate>` did in twenty numpy calls, whose per-call
+overhead dominated on the 6 × 6 systems of IK.
+
+The rules are those of :func:`robot_ik.ik.dls.dls_normal` and
+:func:`robot_ik.ik.pinv.pinv_normal`, with the same sequence of shifts; the
+factorizations (Cholesky, LU with partial pivoting) are written out here, so a step
+agrees with the LAPACK one to rounding.
+
+Every array is float64 (int64 for indices) and C-contiguous; ``cache=True`` keeps the
+compiled code on disk beside the module, so only the first import on a machine compiles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "PARAMS",
+    "P_ADAPTIVE",
+    "P_ALL_ACTIVE",
+    "P_DAMPING",
+    "P_EPS2",
+    "P_LAMBDA_MAX",
+    "P_LIMITED",
+    "P_RANK",
+    "P_RULE",
+    "RULE_DLS",
+    "RULE_PINV",
+    "advance",
+    "normal_solve",
+]
+
+#: The linear rules, by code (``params[P_RULE]``).
+RULE_DLS = 0
+RULE_PINV = 1
+#: Where each setting sits in the ``params`` vector of :func:`advance`.
+P_RULE, P_DAMPING, P_ADAPTIVE, P_EPS2, P_LAMBDA_MAX, P_RANK, P_LIMITED, P_ALL_ACTIVE = range(8)
+#: The length of ``params``.
+PARAMS = 8
+
+
+@njit(cache=True)
+def _cholesky_solve(A, rhs, L, x):
+    """``A x = rhs`` for a symmetric ``A`` (its lower triangle) by Cholesky into the work
+    matrix ``L``; returns ``(info, smallest pivot L_ii)``, ``info > 0`` when ``A`` is not
+    positive definite (as LAPACK ``dposv``)."""
+    n = A.shape[0]
+    smallest = math.inf
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return j + 1, 0.0
+        d = math.sqrt(s)
+        L[j, j] = d
+        smallest = min(smallest, d)
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    for i in range(n):  # L y = rhs
+        t = rhs[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    return 0, smallest
+
+
+@njit(cache=True)
+def _lu_solve(A, rhs, W, x):
+    """``A x = rhs`` by LU with partial pivoting in the work matrix ``W`` (as LAPACK
+    ``dgesv``); returns ``info > 0`` for an exactly singular ``A`` (``x`` unusable)."""
+    n = A.shape[0]
+    W[:, :] = A
+    x[:] = rhs
+    for j in range(n):
+        p = j
+        for i in range(j + 1, n):
+            if abs(W[i, j]) > abs(W[p, j]):
+                p = i
+        if W[p, j] == 0.0:
+            return j + 1
+        if p != j:
+            for k in range(n):
+                W[j, k], W[p, k] = W[p, k], W[j, k]
+            x[j], x[p] = x[p], x[j]
+        for i in range(j + 1, n):
+            f = W[i, j] / W[j, j]
+            W[i, j] = f
+            for k in range(j + 1, n):
+                W[i, k] -= f * W[j, k]
+            x[i] -= f * x[j]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= W[i, k] * x[k]
+        x[i] = t / W[i, i]
+    return 0
+
+
+@njit(cache=True)
+def _shift(A, value, B):
+    """``B = A + value I``."""
+    B[:, :] = A
+    for i in range(A.shape[0]):
+        B[i, i] += value
+
+
+@njit(cache=True)
+def normal_solve(A, rhs, params, deficient, x):
+    """``x`` from the normal equations ``A x = rhs`` by the rule in ``params``; returns
+    whether there is a step (``False``: a zero step, as ``None`` from the rules).
+
+    DLS: the sequence of :func:`robot_ik.ik.dls.dls_normal` (``A + λI`` with the fixed
+    damping, the adaptive part from the smallest Cholesky pivot, or at once when
+    ``deficient``, then ``1e-9 · trace`` if still not positive definite). Pinv: LU, and
+    on an exactly singular ``A`` the ``1e-9 · trace`` shift of
+    :func:`robot_ik.ik.pinv.pinv_normal`.
+    """
+    n = A.shape[0]
+    B = np.empty((n, n))
+    W = np.empty((n, n))
+    if params[P_RULE] == RULE_PINV:
+        if _lu_solve(A, rhs, W, x) == 0:
+            return True
+        _shift(A, 1e-9 * max(np.trace(A), 1e-12), B)
+        return _lu_solve(B, rhs, W, x) == 0
+    damping, eps2, lambda_max = params[P_DAMPING], params[P_EPS2], params[P_LAMBDA_MAX]
+    adaptive = params[P_ADAPTIVE] != 0.0
+    if adaptive and deficient:
+        _shift(A, damping + lambda_max, B)
+        adaptive = False  # the adaptive part is in
+    else:
+        _shift(A, damping, B)
+    info, p = _cholesky_solve(B, rhs, W, x)
+    if adaptive:
+        s = p * p if info == 0 else 0.0
+        if s < eps2:
+            for i in range(n):
+                B[i, i] += lambda_max * (1.0 - s / eps2)
+            info, p = _cholesky_solve(B, rhs, W, x)
+    if info != 0:
+        t = 1e-9 * max(np.trace(B), 1e-12)
+        for i in range(n):
+            B[i, i] += t
+        info, p = _cholesky_solve(B, rhs, W, x)
+    return info == 0
+
+
+@njit(cache=True)
+def _least_squares(Jf, v, params, deficient, x):
+    """``x`` with ``Jf x ≈ v`` by the rule: on ``Jf Jfᵀ`` (then ``x = Jfᵀ y``) when
+    ``Jf`` is wide or square, else on ``Jfᵀ Jf`` (``deficient`` applies there)."""
+    m, n = Jf.shape
+    if m <= n:
+        y = np.empty(m)
+        if normal_solve(Jf @ Jf.T, v, params, False, y):
+            x[:] = Jf.T @ y
+        else:
+            x[:] = 0.0
+    elif not normal_solve(Jf.T @ Jf, Jf.T @ v, params, deficient, x):
+        x[:] = 0.0
+
+
+@njit(cache=True)
+def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
+    """Clamp the joints of the step ``d`` that cross ``lo ≤ d ≤ hi`` onto the bound and
+    re-solve over the others, at most twice, then clip: :func:`robot_ik.ik.loop.clamp_normal`
+    on ``A = JaᵀJa``, ``b = Jaᵀv`` (``tall``), else :func:`robot_ik.ik.loop.clamp_step`
+    on ``Ja``."""
+    n = d.shape[0]
+    rank = params[P_RANK]
+    fixed = np.zeros(n, dtype=np.bool_)
+    for _ in range(2):
+        newly = 0
+        for i in range(n):
+            if not fixed[i] and (d[i] < lo[i] or d[i] > hi[i]):
+                fixed[i] = True
+                newly += 1
+                d[i] = lo[i] if d[i] < lo[i] else hi[i]
+        free = np.flatnonzero(~fixed)
+        nf = free.shape[0]
+        if newly == 0 or nf == 0:
+            break
+        x = np.empty(nf)
+        if tall:
+            rhs = np.empty(nf)
+            Af = np.empty((nf, nf))
+            for a in range(nf):
+                i = free[a]
+                t = b[i]
+                for j in range(n):
+                    if fixed[j]:
+                        t -= A[i, j] * d[j]
+                rhs[a] = t
+                for c in range(nf):
+                    Af[a, c] = A[i, free[c]]
+            if not normal_solve(Af, rhs, params, rank < nf, x):
+                x[:] = 0.0
+        else:
+            v2 = v.copy()
+            for j in range(n):
+                if fixed[j]:
+                    v2 -= Ja[:, j] * d[j]
+            _least_squares(np.ascontiguousarray(Ja[:, free]), v2, params, False, x)
+        for a in range(nf):
+            d[free[a]] = x[a]
+    for i in range(n):
+        d[i] = min(max(d[i], lo[i]), hi[i])
+
+
+@njit(cache=True)
+def advance(J, e, q, index, bounds, params, max_step, dq):
+    """One step of the clamped linear rule from ``q``: the next iterate.
+
+    Args:
+        J: the stacked weighted Jacobian, full width (m, nv).
+        e: the stacked weighted error (m,); the step solves ``J dq ≈ -e``.
+        q: the hinge and slide coordinates the active dofs index (any length).
+        index: (2, na) int64: row 0, where each active dof's coordinate sits in ``q``;
+            row 1, its column in ``J``.
+        bounds: (2, na): the lower and upper limits of the active coordinates.
+        params: the rule and its settings (``P_*``, :data:`PARAMS` numbers).
+        max_step: bound on ``‖dq‖₂`` [rad or m].
+        dq: (na,) output, the bounded step.
+
+    Returns:
+        ``clip(q + dq)`` (a new array), or an empty array when the step is not finite.
+    """
+    n = index.shape[1]
+    qi = index[0]
+    if params[P_ALL_ACTIVE] != 0.0:
+        Ja = J
+    else:
+        Ja = np.empty((J.shape[0], n))
+        for c in range(n):
+            Ja[:, c] = J[:, index[1, c]]
+    v = -e
+    m = Ja.shape[0]
+    tall = m > n
+    A = np.empty((0, 0))
+    b = np.empty(0)
+    if tall:  # the normal equations are formed once, kept for the clamping
+        A = Ja.T @ Ja
+        b = Ja.T @ v
+        if not normal_solve(A, b, params, params[P_RANK] < n, dq):
+            dq[:] = 0.0
+    else:
+        _least_squares(Ja, v, params, False, dq)
+    if params[P_LIMITED] != 0.0:
+        crosses = False
+        for i in range(n):
+            y = q[qi[i]] + dq[i]
+            if y < bounds[0, i] or y > bounds[1, i]:
+                crosses = True
+        if crosses:
+            lo = np.empty(n)
+            hi = np.empty(n)
+            for i in range(n):
+                lo[i] = bounds[0, i] - q[qi[i]]
+                hi[i] = bounds[1, i] - q[qi[i]]
+            _clamp(Ja, v, A, b, dq, lo, hi, params, tall)
+    norm = math.sqrt(np.dot(dq, dq))
+    if not norm < 1e300:  # NaN or inf: never take the step
+        return np.empty(0)
+    if norm > max_step:
+        dq *= max_step / norm
+    out = q.copy()
+    for i in range(n):
+        y = q[qi[i]] + dq[i]
+        out[qi[i]] = min(max(y, bounds[0, i]), bounds[1, i])
+    return out
