@@ -511,5 +511,7 @@ def test_dls_step_on_a_jtj_singular_by_construction_equals_the_full_test(arm7: R
         assert full is not None
         fast = rule.normal(A, b, deficient=True)
         assert fast is not None
-        np.testing.assert_allclose(fast, full, rtol=1e-9, atol=1e-12)
+        # The full test's λ is λ_max (1 - s/ε²) with s the square of a rounding-noise
+        # pivot (up to ~1e-14), and the step's near-null component scales with 1/λ.
+        np.testing.assert_allclose(fast, full, rtol=1e-7, atol=1e-12)
         np.testing.assert_array_equal(rule.normal(A, b), full)  # the default: the full test

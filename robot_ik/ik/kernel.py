@@ -289,3 +289,42 @@ def advance(J, e, q, index, bounds, params, max_step, dq):
         y = q[qi[i]] + dq[i]
         out[qi[i]] = min(max(y, bounds[0, i]), bounds[1, i])
     return out
+
+
+# ------------------------------------------------- the arithmetic of the pose task
+@njit(cache=True)
+def pose_axes_error(pos, rot, goal, wp, wr, e):
+    """The two-axis pose error of a frame's origin (Zhao & Badler 1994): ``e = [w_p (p -
+    p_g); w_r (r_x - r_x^g); w_r (r_y - r_y^g)]`` (9,) from the frame's position ``pos``
+    (3,) and flat rotation ``rot`` (9,), with ``goal`` = (p_g (3), flat R_g (9)).
+
+    Returns:
+        ``(‖p - p_g‖ [m], the angle between R and R_g [rad])``.
+    """
+    ex, ey, ez = pos[0] - goal[0], pos[1] - goal[1], pos[2] - goal[2]
+    e[0], e[1], e[2] = wp * ex, wp * ey, wp * ez
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        e[3 + r] = wr * (rot[3 * r] - goal[3 + 3 * r])
+        e[6 + r] = wr * (rot[3 * r + 1] - goal[4 + 3 * r])
+    c = -1.0
+    for i in range(9):
+        c += rot[i] * goal[3 + i]
+    c = min(1.0, max(-1.0, 0.5 * c))
+    return math.sqrt(ex * ex + ey * ey + ez * ez), math.acos(c)
+
+
+@njit(cache=True)
+def pose_axes_jacobian(J6, rot, wp, wr, J):
+    """The Jacobian (9, nv) of :func:`pose_axes_error` into ``J`` from the frame's
+    ``J6 = [J_p; J_ω]`` (6, nv): ``w_p J_p`` and ``w_r K J_ω`` with ``K = -[[r_x]×;
+    [r_y]×]``, since ``ṙ = ω × r = -[r]× ω``."""
+    for j in range(J6.shape[1]):
+        w0, w1, w2 = J6[3, j], J6[4, j], J6[5, j]
+        J[0, j] = wp * J6[0, j]
+        J[1, j] = wp * J6[1, j]
+        J[2, j] = wp * J6[2, j]
+        for a in range(2):  # a = 0: the x axis, 1: the y axis
+            r0, r1, r2 = rot[a], rot[3 + a], rot[6 + a]
+            J[3 + 3 * a, j] = wr * (r2 * w1 - r1 * w2)
+            J[4 + 3 * a, j] = wr * (r0 * w2 - r2 * w0)
+            J[5 + 3 * a, j] = wr * (r1 * w0 - r0 * w1)

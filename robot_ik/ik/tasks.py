@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError
+from robot_ik.ik import kernel
 from robot_ik.robot import Robot
 from robot_ik.rotations import unit_quat_matrix_entries
 
@@ -734,77 +735,45 @@ class PoseTask(_GoalRotation, Task):
 
 def _pose_axes_error(task: PoseTask, robot: Robot, e: FloatArray) -> ErrorWriter:
     """The error writer of a two-axis pose task on a frame's origin: ``e = [w_p (p - p_g);
-    w_r (r_x - r_x^g); w_r (r_y - r_y^g)]``, in plain float arithmetic on the 9 numbers
-    (cheaper than a numpy call each)."""
+    w_r (r_x - r_x^g); w_r (r_y - r_y^g)]`` (:func:`robot_ik.ik.kernel.pose_axes_error`,
+    one compiled call on views of the frame's pose and of the goal)."""
     v = robot.frame_view(task.frame or "")
     pos, rot = v.position, v.rotation
     goal = task._goal[:12]  # a view: set_target writes the goal in place
-    sqrt, acos = math.sqrt, math.acos
+    error = kernel.pose_axes_error
     kept = (-1.0, -1.0, 0.0, 0.0)  # (weight, omega, w_p, w_r)
 
     def write() -> tuple[float, float]:
         nonlocal kept
         if kept[0] != task._weight or kept[1] != task._omega:
             kept = (task._weight, task._omega, *task._weights())
-        wp, wr = kept[2], kept[3]
-        px, py, pz = pos.tolist()
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot.tolist()
-        gx, gy, gz, g0, g1, g2, g3, g4, g5, g6, g7, g8 = goal.tolist()
-        ex, ey, ez = px - gx, py - gy, pz - gz
-        # Zhao & Badler's axes error: the frame's x axis (r0, r3, r6), then its y axis.
-        e[:] = [wp * ex, wp * ey, wp * ez, wr * (r0 - g0), wr * (r3 - g3), wr * (r6 - g6),
-                wr * (r1 - g1), wr * (r4 - g4), wr * (r7 - g7)]  # fmt: skip
-        c = 0.5 * (r0 * g0 + r1 * g1 + r2 * g2 + r3 * g3 + r4 * g4 + r5 * g5 + r6 * g6
-                   + r7 * g7 + r8 * g8 - 1.0)  # fmt: skip
-        pe = sqrt(ex * ex + ey * ey + ez * ez)
-        return pe, acos(1.0 if c > 1.0 else (-1.0 if c < -1.0 else c))
+        out: tuple[float, float] = error(pos, rot, goal, kept[2], kept[3], e)
+        return out
 
     return write
 
 
-def _w_map() -> FloatArray:
-    """``L`` (27, 9): the last three columns of the 9 × 6 factor ``W`` (column-major) from
-    vec(R), for ``w_r = 1``: ``W[3 + r, 3 + j] = K[r, j]`` (see :func:`_axes_map`)."""
-    L = np.zeros((27, 9))
-    for r in range(6):
-        for j in range(3):
-            L[9 * j + 3 + r] = _AXES_MAP[3 * r + j]
-    L.setflags(write=False)
-    return L
-
-
-_W_MAP = _w_map()
-
-
 def _pose_axes_jacobian(task: PoseTask, robot: Robot, J: FloatArray) -> JacobianWriter:
-    """The Jacobian writer of a two-axis pose task on a frame's origin: ``J = W J_6`` with
-    the frame's 6 × nv Jacobian and ``W = [w_p I, 0; 0, w_r K(R)]`` (9 × 6), whose
-    rotation block is refreshed from ``R`` by one product."""
+    """The Jacobian writer of a two-axis pose task on a frame's origin: the frame's 6 × nv
+    Jacobian from MuJoCo, then ``[w_p J_p; w_r K(R) J_ω]``
+    (:func:`robot_ik.ik.kernel.pose_axes_jacobian`)."""
     v = robot.frame_view(task.frame or "")
     rot = v.rotation
     J6 = np.zeros((6, robot.nv))
     Jp, Jr = J6[:3], J6[3:]
-    W = np.zeros((9, 6), order="F")
-    wflat = W.reshape(-1, order="F")[27:]  # columns 3-5 of W, one contiguous block
-    Lw = np.zeros((27, 9))
-    kept = (-1.0, -1.0)
+    kept = (-1.0, -1.0, 0.0, 0.0)  # (weight, omega, w_p, w_r)
     f = v.frame
     jac = partial(mujoco.mj_jacSite if f.kind == "site" else mujoco.mj_jacBody, v.model, v.data)
     fid = f.id
+    weigh = kernel.pose_axes_jacobian
 
     def write() -> None:
         nonlocal kept
-        if kept != (task._weight, task._omega):
-            kept = (task._weight, task._omega)
-            wp, wr = task._weights()
-            W[0, 0] = W[1, 1] = W[2, 2] = wp
-            np.multiply(_W_MAP, wr, out=Lw)
+        if kept[0] != task._weight or kept[1] != task._omega:
+            kept = (task._weight, task._omega, *task._weights())
         jac(Jp, Jr, fid)
-        Lw.dot(rot, out=wflat)  # the methods: no array-function dispatch
-        W.dot(J6, out=J)
+        weigh(J6, rot, kept[2], kept[3], J)
 
-    if not np.shares_memory(wflat, W):
-        raise AssertionError("W's rotation block must be a view")  # pragma: no cover
     return write
 
 
