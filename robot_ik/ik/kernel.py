@@ -229,7 +229,7 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
 
 
 @njit(cache=True)
-def advance(J, e, q, index, bounds, params, max_step, dq):
+def advance(J, e, q, index, bounds, params, max_step, dq, out):
     """One step of the clamped linear rule from ``q``: the next iterate.
 
     Args:
@@ -242,9 +242,11 @@ def advance(J, e, q, index, bounds, params, max_step, dq):
         params: the rule and its settings (``P_*``, :data:`PARAMS` numbers).
         max_step: bound on ``‖dq‖₂`` [rad or m].
         dq: (na,) output, the bounded step.
+        out: output like ``q``, a copy of it on entry: the active coordinates are
+            overwritten with ``clip(q + dq)``.
 
     Returns:
-        ``clip(q + dq)`` (a new array), or an empty array when the step is not finite.
+        whether the step is finite (else ``dq`` and ``out`` are not to be used).
     """
     n = index.shape[1]
     qi = index[0]
@@ -281,14 +283,13 @@ def advance(J, e, q, index, bounds, params, max_step, dq):
             _clamp(Ja, v, A, b, dq, lo, hi, params, tall)
     norm = math.sqrt(np.dot(dq, dq))
     if not norm < 1e300:  # NaN or inf: never take the step
-        return np.empty(0)
+        return False
     if norm > max_step:
         dq *= max_step / norm
-    out = q.copy()
     for i in range(n):
         y = q[qi[i]] + dq[i]
         out[qi[i]] = min(max(y, bounds[0, i]), bounds[1, i])
-    return out
+    return True
 
 
 # ------------------------------------------------- the arithmetic of the pose task

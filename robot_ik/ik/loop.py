@@ -46,6 +46,7 @@ __all__ = [
     "ClampedStep",
     "LinearRule",
     "LocalOutcome",
+    "Loop",
     "Step",
     "advancer",
     "clamp_normal",
@@ -120,52 +121,82 @@ def iterate(
             ``max_iter - 1`` iterations, then one more from its result, without
             evaluating that result twice.
     """
-    e = problem.primary.e
-    ev, jac = problem.evaluate_errors, problem.evaluate_jacobian
-    advance = advancer(problem, step)
-    frame_tasks = problem.frame_tasks
-    settling = settle_tol is not None and max_iter >= 2
-    limit = max_iter - 1 if settling else max_iter
-    before = -1.0  # the best cost before the settle step (-1: not taken yet)
-    # Every iterate is a new array (integrate), so the best one is kept by reference.
-    q = best_q = q0.copy()
-    best = best_pe = best_re = math.inf
-    since = it = 0
-    converged = False
-    while True:
-        pe, re = ev(q)
-        c = float(e.dot(e))  # the method: no array-function dispatch
-        if c < best:
-            since = 0 if c < 0.999 * best else since + 1
-            best_q, best, best_pe, best_re = q, c, pe, re
-        else:
-            since += 1
-        # A problem of joint-space tasks only (posture) is met when its cost is.
-        met = (pe <= pos_tol and re <= rot_tol) if frame_tasks else c <= pos_tol * pos_tol
-        converged = met and (settled is None or settled())
-        stop = it >= limit or since > patience
-        if not converged and stop:
-            converged = met
-        if converged:
-            best_q, best, best_pe, best_re = q, c, pe, re
-            break
-        if stop:
-            if not settling or before >= 0.0:
+    loop = Loop(
+        problem, step, max_step=max_step, settled=settled, patience=patience, settle_tol=settle_tol
+    )
+    return loop.run(q0, max_iter, pos_tol, rot_tol)
+
+
+class Loop:
+    """:func:`iterate` with the problem, the step and the settings bound once, for a
+    caller that solves again and again (an :class:`~robot_ik.ik.solve.IKSolver`):
+    ``run(q0, max_iter, pos_tol, rot_tol)`` is ``iterate(problem, q0, step, ...)``."""
+
+    def __init__(
+        self,
+        problem: IKProblem,
+        step: Step,
+        *,
+        max_step: float = MAX_STEP,
+        settled: Callable[[], bool] | None = None,
+        patience: int = PATIENCE,
+        settle_tol: float | None = None,
+    ) -> None:
+        self.problem = problem
+        self.advance = advancer(problem, step)
+        self.max_step = max_step
+        self.settled = settled
+        self.patience = patience
+        self.settle_tol = settle_tol
+
+    def run(self, q0: FloatArray, max_iter: int, pos_tol: float, rot_tol: float) -> LocalOutcome:
+        """The local solve from ``q0`` (see :func:`iterate` for the arguments)."""
+        problem, advance, max_step = self.problem, self.advance, self.max_step
+        settled, patience, settle_tol = self.settled, self.patience, self.settle_tol
+        e, ev, jac = problem.primary.e, problem.evaluate_errors, problem.evaluate_jacobian
+        frame_tasks = problem.frame_tasks
+        settling = settle_tol is not None and max_iter >= 2
+        limit = max_iter - 1 if settling else max_iter
+        before = -1.0  # the best cost before the settle step (-1: not taken yet)
+        # Every iterate is a new array (advance), so the best one is kept by reference.
+        q = best_q = q0.copy()
+        best = best_pe = best_re = math.inf
+        since = it = 0
+        converged = False
+        while True:
+            pe, re = ev(q)
+            c = float(e.dot(e))  # the method: no array-function dispatch
+            if c < best:
+                since = 0 if c < 0.999 * best else since + 1
+                best_q, best, best_pe, best_re = q, c, pe, re
+            else:
+                since += 1
+            # A problem of joint-space tasks only (posture) is met when its cost is.
+            met = (pe <= pos_tol and re <= rot_tol) if frame_tasks else c <= pos_tol * pos_tol
+            converged = met and (settled is None or settled())
+            stop = it >= limit or since > patience
+            if not converged and stop:
+                converged = met
+            if converged:
+                best_q, best, best_pe, best_re = q, c, pe, re
                 break
-            before = best
-            limit, since = it + 1, 0
-            if c != best:  # the settle step starts from the best iterate
-                q = best_q
-                ev(q)
-        jac()
-        nxt = advance(q, max_step)
-        if nxt is None:  # NaN or inf: never take the step
-            break
-        q = nxt
-        it += 1
-    if not converged and before >= 0.0 and settle_tol is not None:
-        converged = before - best <= settle_tol * before
-    return LocalOutcome(best_q, converged, best_pe, best_re, it, best)
+            if stop:
+                if not settling or before >= 0.0:
+                    break
+                before = best
+                limit, since = it + 1, 0
+                if c != best:  # the settle step starts from the best iterate
+                    q = best_q
+                    ev(q)
+            jac()
+            nxt = advance(q, max_step)
+            if nxt is None:  # NaN or inf: never take the step
+                break
+            q = nxt
+            it += 1
+        if not converged and before >= 0.0 and settle_tol is not None:
+            converged = before - best <= settle_tol * before
+        return LocalOutcome(best_q, converged, best_pe, best_re, it, best)
 
 
 def advancer(problem: IKProblem, step: Step) -> Advance:
@@ -328,18 +359,20 @@ class ClampedStep:
         self.dq = np.zeros(n)
 
     def advance(self, q: FloatArray, max_step: float) -> FloatArray | None:
-        """The next iterate ``clip(q ⊕ dq)`` with ``‖dq‖₂ ≤ max_step``, or ``None`` when
-        the step is not finite."""
+        """The next iterate ``clip(q ⊕ dq)`` (a new array) with ``‖dq‖₂ ≤ max_step``, or
+        ``None`` when the step is not finite."""
         if self.scalar:
-            out: FloatArray = kernel.advance(
-                self.J, self.e, q, self.index, self.bounds, self.params, max_step, self.dq
+            out = q.copy()
+            ok = kernel.advance(
+                self.J, self.e, q, self.index, self.bounds, self.params, max_step, self.dq, out
             )
-            return out if out.size else None
+            return out if ok else None
         theta = self.problem.active_values(q)
-        out = kernel.advance(
-            self.J, self.e, theta, self.index, self.bounds, self.params, max_step, self.dq
-        )
-        return self.problem.integrate(q, self.dq.copy()) if out.size else None
+        ok = kernel.advance(
+            self.J, self.e, theta, self.index, self.bounds, self.params, max_step, self.dq,
+            theta.copy(),
+        )  # fmt: skip
+        return self.problem.integrate(q, self.dq.copy()) if ok else None
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
         """The clamped step ``dq`` (na,) at ``q`` from the problem's stacked rows (``J``
@@ -347,5 +380,7 @@ class ClampedStep:
         if J is not self.problem.primary.Ja or e is not self.e:
             raise ValueError("ClampedStep works on its problem's own J and e buffers")
         x = q if self.scalar else self.problem.active_values(q)
-        kernel.advance(self.J, self.e, x, self.index, self.bounds, self.params, math.inf, self.dq)
+        kernel.advance(
+            self.J, self.e, x, self.index, self.bounds, self.params, math.inf, self.dq, x.copy()
+        )
         return self.dq.copy()

@@ -34,6 +34,30 @@ class IKResult:
     restarts: int = 0
     cost: float = 0.0
 
+    @classmethod
+    def handed_over(
+        cls,
+        q: NDArray[np.float64],
+        converged: bool,
+        position_error: float,
+        orientation_error: float,
+        iterations: int,
+        method: str,
+        cost: float,
+    ) -> IKResult:
+        """The result of a local solve (no restarts) whose ``q`` nobody else holds: it is
+        made read-only and kept without a copy (a solver's own iterate)."""
+        if not (type(q) is np.ndarray and q.base is None and q.dtype == np.float64):
+            return cls(q, bool(converged), float(position_error), float(orientation_error),
+                       int(iterations), method, 0, float(cost))  # fmt: skip
+        q.setflags(write=False)
+        self = object.__new__(cls)
+        # The fields at once (the frozen class's __init__ sets them one by one).
+        self.__dict__.update(q=q, converged=bool(converged), position_error=float(position_error),
+                             orientation_error=float(orientation_error), iterations=int(iterations),
+                             method=method, restarts=0, cost=float(cost))  # fmt: skip
+        return self
+
     def __post_init__(self) -> None:
         q = self.q
         # An array that owns its data and is read-only is kept; anything else is copied

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from robot_ik.errors import InputError
 from robot_ik.ik import ccd, dls, nullspace, optimize, pinv, qp
 from robot_ik.ik.constraints import LinearConstraint
-from robot_ik.ik.loop import MAX_STEP, LocalOutcome, iterate
+from robot_ik.ik.loop import MAX_STEP, LocalOutcome, Loop
 from robot_ik.ik.problem import IKProblem, TasksLike, build_problem, is_pose_goal, tasks_from
 from robot_ik.ik.restarts import restart
 from robot_ik.ik.result import IKResult
@@ -159,31 +159,31 @@ class SolveSettings:
 
 def _local_method(problem: IKProblem, settings: SolveSettings) -> Local:
     """``local(q0, *, max_iter, pos_tol, rot_tol) -> LocalOutcome`` for the method, with
-    its step objects built once for the problem."""
+    its step objects built once for the problem (a :class:`~robot_ik.ik.loop.Loop`)."""
     opts = dict(settings.options)
     if settings.method not in ("dls", "pinv"):
         return partial(method_module(settings.method).run, problem, **opts)
     max_step = opts.pop("max_step", MAX_STEP)
     settle_tol = opts.pop("settle_tol", None)
     step = method_module(settings.method).make_step(problem, **opts)
-
-    # A closure, not a partial with keywords: no keyword dictionary merged per call.
-    def local(q: FloatArray, *, max_iter: int, pos_tol: float, rot_tol: float) -> LocalOutcome:
-        return iterate(problem, q, step, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol,
-                       max_step=max_step, settle_tol=settle_tol)  # fmt: skip
-
-    return local
+    return Loop(problem, step, max_step=max_step, settle_tol=settle_tol).run
 
 
 def _first_solve(problem: IKProblem, s: SolveSettings) -> Callable[[FloatArray], LocalOutcome]:
     """``once(q)``: the first local solve of every call, with the settings bound."""
     local = _local_method(problem, s)
     max_iter, pos_tol, rot_tol = s.max_iter, s.pos_tol, s.rot_tol
+    if isinstance(local, partial):
 
-    def once(q: FloatArray) -> LocalOutcome:
-        return local(q, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
+        def once(q: FloatArray) -> LocalOutcome:
+            return local(q, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
 
-    return once
+        return once
+
+    def run(q: FloatArray) -> LocalOutcome:  # positional: no keyword dictionary per call
+        return local(q, max_iter, pos_tol, rot_tol)
+
+    return run
 
 
 class IKSolver:
@@ -339,17 +339,9 @@ def _global(problem: IKProblem, s: SolveSettings, first: LocalOutcome, q: FloatA
 
 
 def _result(o: LocalOutcome, method: str) -> IKResult:
-    q = o.q
-    q.setflags(write=False)  # the loop's own array: handed over, not copied
-    return IKResult(
-        q,
-        o.converged,
-        float(o.position_error),
-        float(o.orientation_error),
-        o.iterations,
-        method,
-        0,
-        float(o.cost),
+    # The loop's own array: handed over, not copied.
+    return IKResult.handed_over(
+        o.q, o.converged, o.position_error, o.orientation_error, o.iterations, method, o.cost
     )
 
 
