@@ -25,6 +25,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
@@ -145,12 +146,14 @@ def quat_to_matrix(quat: ArrayLike) -> FloatArray:
     return out
 
 
+@njit(cache=True)
 def unit_quat_matrix_entries(
     w: float, x: float, y: float, z: float
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """The nine row-major entries of the rotation matrix of a *unit* quaternion, on plain
     floats: the scalar form of :func:`quat_to_matrix` for inner loops that hold one
-    quaternion (the IK's goal writers). The caller has validated and normalized it."""
+    quaternion (the IK's goal writers, in Python and in compiled code). The caller has
+    validated and normalized it."""
     ww, wx, wy, wz = w * w, w * x, w * y, w * z
     xx, xy, xz, yy, yz, zz = x * x, x * y, x * z, y * y, y * z, z * z
     return (

@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from robot_ik.rotations import unit_quat_matrix_entries
+
 __all__ = [
     "PARAMS",
     "P_ADAPTIVE",
@@ -40,6 +42,9 @@ __all__ = [
     "RULE_PINV",
     "advance",
     "normal_solve",
+    "pose_axes_error",
+    "pose_axes_jacobian",
+    "write_pose_goal",
 ]
 
 #: The linear rules, by code (``params[P_RULE]``).
@@ -293,6 +298,29 @@ def advance(J, e, q, index, bounds, params, max_step, dq, out):
 
 
 # ------------------------------------------------- the arithmetic of the pose task
+@njit(cache=True)
+def write_pose_goal(p, quat, goal):
+    """A pose goal into the buffer ``goal`` (22,): the position ``p`` (3) [m], the flat
+    rotation matrix (9) of the normalized ``quat`` (w, x, y, z), its x and y axes (6) and
+    the unit quaternion (4). Returns ``False``, writing nothing, unless every number is
+    finite and ``1e-18 < ‖quat‖² < inf`` (the caller then validates the slow way)."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    n2 = w * w + x * x + y * y + z * z
+    if not (1e-18 < n2 < math.inf and math.isfinite(p[0] + p[1] + p[2])):
+        return False
+    s = 1.0 / math.sqrt(n2)
+    w, x, y, z = w * s, x * s, y * s, z * s
+    m = unit_quat_matrix_entries(w, x, y, z)
+    goal[0], goal[1], goal[2] = p[0], p[1], p[2]
+    for i in range(9):
+        goal[3 + i] = m[i]
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        goal[12 + r] = m[3 * r]
+        goal[15 + r] = m[3 * r + 1]
+    goal[18], goal[19], goal[20], goal[21] = w, x, y, z
+    return True
+
+
 @njit(cache=True)
 def pose_axes_error(pos, rot, goal, wp, wr, e):
     """The two-axis pose error of a frame's origin (Zhao & Badler 1994): ``e = [w_p (p -

@@ -695,6 +695,16 @@ class PoseTask(_GoalRotation, Task):
 
         Both are validated before either is written.
         """
+        if (
+            type(quaternion) is np.ndarray
+            and type(position) is np.ndarray
+            and quaternion.shape == (4,)
+            and position.shape == (3,)
+            and quaternion.dtype is _F64
+            and position.dtype is _F64
+            and kernel.write_pose_goal(position, quaternion, self._goal)
+        ):
+            return  # two float arrays of good values: written in one compiled call
         p = _vector3_values(position, "position target")
         if quaternion is None:
             self.position[:] = p
