@@ -47,12 +47,12 @@ __all__ = [
     "write_pose_goal",
 ]
 
-#: The linear rules, by code (``params[P_RULE]``).
+#: The linear rules, by code (``state[P_RULE]``).
 RULE_DLS = 0
 RULE_PINV = 1
-#: Where each setting sits in the ``params`` vector of :func:`advance`.
+#: Where each setting sits in the ``state`` vector of :func:`advance`.
 P_RULE, P_DAMPING, P_ADAPTIVE, P_EPS2, P_LAMBDA_MAX, P_RANK, P_LIMITED, P_ALL_ACTIVE = range(8)
-#: The length of ``params``.
+#: The number of settings at the head of the ``state`` vector of :func:`advance`.
 PARAMS = 8
 
 
@@ -234,7 +234,28 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
 
 
 @njit(cache=True)
-def advance(J, e, q, index, bounds, params, max_step, dq, out):
+def _normal_equations(Ja, v):
+    """``A = JaᵀJa`` and ``b = Jaᵀv``: plain loops on the small systems of one arm (a
+    BLAS call costs more than the arithmetic there), BLAS on a humanoid's."""
+    m, n = Ja.shape
+    if m * n * n > 4096:
+        return Ja.T @ Ja, Ja.T @ v
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    for k in range(m):
+        for i in range(n):
+            a = Ja[k, i]
+            b[i] += a * v[k]
+            for j in range(i + 1):
+                A[i, j] += a * Ja[k, j]
+    for i in range(n):
+        for j in range(i):
+            A[j, i] = A[i, j]
+    return A, b
+
+
+@njit(cache=True)
+def advance(J, e, q, index, state, max_step, out):
     """One step of the clamped linear rule from ``q``: the next iterate.
 
     Args:
@@ -243,10 +264,10 @@ def advance(J, e, q, index, bounds, params, max_step, dq, out):
         q: the hinge and slide coordinates the active dofs index (any length).
         index: (2, na) int64: row 0, where each active dof's coordinate sits in ``q``;
             row 1, its column in ``J``.
-        bounds: (2, na): the lower and upper limits of the active coordinates.
-        params: the rule and its settings (``P_*``, :data:`PARAMS` numbers).
+        state: ``PARAMS + 3 na`` numbers: the rule and its settings (``P_*``), the lower
+            and the upper limits of the active coordinates, and (output) the bounded
+            step ``dq`` (na) [rad or m].
         max_step: bound on ``‖dq‖₂`` [rad or m].
-        dq: (na,) output, the bounded step.
         out: output like ``q``, a copy of it on entry: the active coordinates are
             overwritten with ``clip(q + dq)``.
 
@@ -255,6 +276,10 @@ def advance(J, e, q, index, bounds, params, max_step, dq, out):
     """
     n = index.shape[1]
     qi = index[0]
+    params = state[:PARAMS]
+    lower = state[PARAMS : PARAMS + n]
+    upper = state[PARAMS + n : PARAMS + 2 * n]
+    dq = state[PARAMS + 2 * n :]
     if params[P_ALL_ACTIVE] != 0.0:
         Ja = J
     else:
@@ -262,13 +287,11 @@ def advance(J, e, q, index, bounds, params, max_step, dq, out):
         for c in range(n):
             Ja[:, c] = J[:, index[1, c]]
     v = -e
-    m = Ja.shape[0]
-    tall = m > n
+    tall = Ja.shape[0] > n
     A = np.empty((0, 0))
     b = np.empty(0)
     if tall:  # the normal equations are formed once, kept for the clamping
-        A = Ja.T @ Ja
-        b = Ja.T @ v
+        A, b = _normal_equations(Ja, v)
         if not normal_solve(A, b, params, params[P_RANK] < n, dq):
             dq[:] = 0.0
     else:
@@ -277,23 +300,26 @@ def advance(J, e, q, index, bounds, params, max_step, dq, out):
         crosses = False
         for i in range(n):
             y = q[qi[i]] + dq[i]
-            if y < bounds[0, i] or y > bounds[1, i]:
+            if y < lower[i] or y > upper[i]:
                 crosses = True
         if crosses:
             lo = np.empty(n)
             hi = np.empty(n)
             for i in range(n):
-                lo[i] = bounds[0, i] - q[qi[i]]
-                hi[i] = bounds[1, i] - q[qi[i]]
+                lo[i] = lower[i] - q[qi[i]]
+                hi[i] = upper[i] - q[qi[i]]
             _clamp(Ja, v, A, b, dq, lo, hi, params, tall)
-    norm = math.sqrt(np.dot(dq, dq))
+    norm = 0.0
+    for i in range(n):
+        norm += dq[i] * dq[i]
+    norm = math.sqrt(norm)
     if not norm < 1e300:  # NaN or inf: never take the step
         return False
     if norm > max_step:
         dq *= max_step / norm
     for i in range(n):
         y = q[qi[i]] + dq[i]
-        out[qi[i]] = min(max(y, bounds[0, i]), bounds[1, i])
+        out[qi[i]] = min(max(y, lower[i]), upper[i])
     return True
 
 

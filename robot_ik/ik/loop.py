@@ -344,34 +344,31 @@ class ClampedStep:
         self.index = np.ascontiguousarray(
             np.stack([dofs if problem.scalar else np.arange(n), dofs]), dtype=np.int64
         )
-        self.bounds = np.ascontiguousarray(np.stack([problem.lower, problem.upper]))
         code, damping, adaptive, eps2, lambda_max = rule.kernel_params()
-        params = np.zeros(kernel.PARAMS)
-        params[kernel.P_RULE] = code
-        params[kernel.P_DAMPING] = damping
-        params[kernel.P_ADAPTIVE] = float(adaptive)
-        params[kernel.P_EPS2] = eps2
-        params[kernel.P_LAMBDA_MAX] = lambda_max
-        params[kernel.P_RANK] = stack.rank
-        params[kernel.P_LIMITED] = float(problem.limited.any())
-        params[kernel.P_ALL_ACTIVE] = float(problem.all_active)
-        self.params = params
-        self.dq = np.zeros(n)
+        # The kernel's state: the settings, the limits, then the step it writes.
+        state = np.zeros(kernel.PARAMS + 3 * n)
+        state[kernel.P_RULE] = code
+        state[kernel.P_DAMPING] = damping
+        state[kernel.P_ADAPTIVE] = float(adaptive)
+        state[kernel.P_EPS2] = eps2
+        state[kernel.P_LAMBDA_MAX] = lambda_max
+        state[kernel.P_RANK] = stack.rank
+        state[kernel.P_LIMITED] = float(problem.limited.any())
+        state[kernel.P_ALL_ACTIVE] = float(problem.all_active)
+        state[kernel.PARAMS : kernel.PARAMS + n] = problem.lower
+        state[kernel.PARAMS + n : kernel.PARAMS + 2 * n] = problem.upper
+        self.state = state
+        self.dq = state[kernel.PARAMS + 2 * n :]  # a view: the step the kernel wrote
 
     def advance(self, q: FloatArray, max_step: float) -> FloatArray | None:
         """The next iterate ``clip(q ⊕ dq)`` (a new array) with ``‖dq‖₂ ≤ max_step``, or
         ``None`` when the step is not finite."""
         if self.scalar:
             out = q.copy()
-            ok = kernel.advance(
-                self.J, self.e, q, self.index, self.bounds, self.params, max_step, self.dq, out
-            )
+            ok = kernel.advance(self.J, self.e, q, self.index, self.state, max_step, out)
             return out if ok else None
         theta = self.problem.active_values(q)
-        ok = kernel.advance(
-            self.J, self.e, theta, self.index, self.bounds, self.params, max_step, self.dq,
-            theta.copy(),
-        )  # fmt: skip
+        ok = kernel.advance(self.J, self.e, theta, self.index, self.state, max_step, theta.copy())
         return self.problem.integrate(q, self.dq.copy()) if ok else None
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
@@ -380,7 +377,5 @@ class ClampedStep:
         if J is not self.problem.primary.Ja or e is not self.e:
             raise ValueError("ClampedStep works on its problem's own J and e buffers")
         x = q if self.scalar else self.problem.active_values(q)
-        kernel.advance(
-            self.J, self.e, x, self.index, self.bounds, self.params, math.inf, self.dq, x.copy()
-        )
+        kernel.advance(self.J, self.e, x, self.index, self.state, math.inf, x.copy())
         return self.dq.copy()
