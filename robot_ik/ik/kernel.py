@@ -41,6 +41,7 @@ __all__ = [
     "RULE_DLS",
     "RULE_PINV",
     "advance",
+    "clip_into",
     "normal_solve",
     "pose_axes_error",
     "pose_axes_jacobian",
@@ -320,6 +321,18 @@ def advance(J, e, q, index, state, max_step, out):
     for i in range(n):
         y = q[qi[i]] + dq[i]
         out[qi[i]] = min(max(y, lower[i]), upper[i])
+    return True
+
+
+@njit(cache=True)
+def clip_into(q, lower, upper):
+    """Clip ``q`` into ``[lower, upper]`` in place; returns ``False`` (``q`` untouched)
+    when a value is not finite."""
+    for i in range(q.shape[0]):
+        if not math.isfinite(q[i]):
+            return False
+    for i in range(q.shape[0]):
+        q[i] = min(max(q[i], lower[i]), upper[i])
     return True
 
 

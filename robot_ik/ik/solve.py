@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError
-from robot_ik.ik import ccd, dls, nullspace, optimize, pinv, qp
+from robot_ik.ik import ccd, dls, kernel, nullspace, optimize, pinv, qp
 from robot_ik.ik.constraints import LinearConstraint
 from robot_ik.ik.loop import MAX_STEP, LocalOutcome, Loop
 from robot_ik.ik.problem import IKProblem, TasksLike, build_problem, is_pose_goal, tasks_from
@@ -50,6 +50,8 @@ from robot_ik.robot import Robot
 
 FloatArray = NDArray[np.float64]
 Local = Callable[..., LocalOutcome]
+
+_F64 = np.dtype(np.float64)
 
 #: The methods by name.
 METHOD_MODULES: Mapping[str, ModuleType] = MappingProxyType(
@@ -235,6 +237,7 @@ class IKSolver:
             else []
         )
         self._scalar = not robot.quaternion_slices
+        self._shape = (robot.nq,)
         self._neutral = self.problem.q0  # built without a start: the neutral pose
         self._limits: tuple[list[float], list[float]] = (robot.lower.tolist(), robot.upper.tolist())
 
@@ -278,6 +281,14 @@ class IKSolver:
         robot = self.robot
         if q0 is None:
             return robot.q_neutral
+        if (
+            self._scalar
+            and type(q0) is np.ndarray
+            and q0.dtype is _F64
+            and q0.shape == self._shape
+            and kernel.clip_into(q := q0.copy(), robot.lower, robot.upper)
+        ):
+            return q  # a float array of finite values: copied and clipped in one call
         q = np.array(q0, dtype=float)
         ql = q.tolist() if q.shape == (robot.nq,) else None
         # A sum of floats is finite only if every term is (or it merely overflowed,
