@@ -132,6 +132,15 @@ def _shift(A, value, B):
 
 
 @njit(cache=True)
+def _trace(A):
+    """``tr A``."""
+    t = 0.0
+    for i in range(A.shape[0]):
+        t += A[i, i]
+    return t
+
+
+@njit(cache=True)
 def normal_solve(A, rhs, params, deficient, x):
     """``x`` from the normal equations ``A x = rhs`` by the rule in ``params``; returns
     whether there is a step (``False``: a zero step, as ``None`` from the rules).
@@ -148,7 +157,7 @@ def normal_solve(A, rhs, params, deficient, x):
     if params[P_RULE] == RULE_PINV:
         if _lu_solve(A, rhs, W, x) == 0:
             return True
-        _shift(A, 1e-9 * max(np.trace(A), 1e-12), B)
+        _shift(A, 1e-9 * max(_trace(A), 1e-12), B)
         return _lu_solve(B, rhs, W, x) == 0
     damping, eps2, lambda_max = params[P_DAMPING], params[P_EPS2], params[P_LAMBDA_MAX]
     adaptive = params[P_ADAPTIVE] != 0.0
@@ -165,7 +174,7 @@ def normal_solve(A, rhs, params, deficient, x):
                 B[i, i] += lambda_max * (1.0 - s / eps2)
             info, p = _cholesky_solve(B, rhs, W, x)
     if info != 0:
-        t = 1e-9 * max(np.trace(B), 1e-12)
+        t = 1e-9 * max(_trace(B), 1e-12)
         for i in range(n):
             B[i, i] += t
         info, p = _cholesky_solve(B, rhs, W, x)
@@ -177,14 +186,24 @@ def _least_squares(Jf, v, params, deficient, x):
     """``x`` with ``Jf x ≈ v`` by the rule: on ``Jf Jfᵀ`` (then ``x = Jfᵀ y``) when
     ``Jf`` is wide or square, else on ``Jfᵀ Jf`` (``deficient`` applies there)."""
     m, n = Jf.shape
-    if m <= n:
-        y = np.empty(m)
-        if normal_solve(Jf @ Jf.T, v, params, False, y):
-            x[:] = Jf.T @ y
-        else:
+    if m > n:
+        A, b = _normal_equations(Jf, v)
+        if not normal_solve(A, b, params, deficient, x):
             x[:] = 0.0
-    elif not normal_solve(Jf.T @ Jf, Jf.T @ v, params, deficient, x):
-        x[:] = 0.0
+        return
+    G = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            t = 0.0
+            for k in range(n):
+                t += Jf[i, k] * Jf[j, k]
+            G[i, j] = G[j, i] = t
+    y = np.empty(m)
+    x[:] = 0.0
+    if normal_solve(G, v, params, False, y):
+        for i in range(m):
+            for k in range(n):
+                x[k] += Jf[i, k] * y[i]
 
 
 @njit(cache=True)
@@ -196,6 +215,7 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
     n = d.shape[0]
     rank = params[P_RANK]
     fixed = np.zeros(n, dtype=np.bool_)
+    free = np.empty(n, dtype=np.int64)
     for _ in range(2):
         newly = 0
         for i in range(n):
@@ -203,8 +223,11 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
                 fixed[i] = True
                 newly += 1
                 d[i] = lo[i] if d[i] < lo[i] else hi[i]
-        free = np.flatnonzero(~fixed)
-        nf = free.shape[0]
+        nf = 0
+        for i in range(n):
+            if not fixed[i]:
+                free[nf] = i
+                nf += 1
         if newly == 0 or nf == 0:
             break
         x = np.empty(nf)
@@ -223,11 +246,16 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
             if not normal_solve(Af, rhs, params, rank < nf, x):
                 x[:] = 0.0
         else:
+            m = Ja.shape[0]
             v2 = v.copy()
-            for j in range(n):
-                if fixed[j]:
-                    v2 -= Ja[:, j] * d[j]
-            _least_squares(np.ascontiguousarray(Ja[:, free]), v2, params, False, x)
+            Jf = np.empty((m, nf))
+            for k in range(m):
+                for j in range(n):
+                    if fixed[j]:
+                        v2[k] -= Ja[k, j] * d[j]
+                for c in range(nf):
+                    Jf[k, c] = Ja[k, free[c]]
+            _least_squares(Jf, v2, params, False, x)
         for a in range(nf):
             d[free[a]] = x[a]
     for i in range(n):
@@ -287,7 +315,9 @@ def advance(J, e, q, index, state, max_step, out):
         Ja = np.empty((J.shape[0], n))
         for c in range(n):
             Ja[:, c] = J[:, index[1, c]]
-    v = -e
+    v = np.empty(e.shape[0])
+    for k in range(e.shape[0]):
+        v[k] = -e[k]
     tall = Ja.shape[0] > n
     A = np.empty((0, 0))
     b = np.empty(0)
@@ -316,9 +346,9 @@ def advance(J, e, q, index, state, max_step, out):
     norm = math.sqrt(norm)
     if not norm < 1e300:  # NaN or inf: never take the step
         return False
-    if norm > max_step:
-        dq *= max_step / norm
+    scale = max_step / norm if norm > max_step else 1.0
     for i in range(n):
+        dq[i] *= scale
         y = q[qi[i]] + dq[i]
         out[qi[i]] = min(max(y, lower[i]), upper[i])
     return True
