@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 from numba.core import types
-from test_ik_loop import ARM7
+from test_ik_loop import ARM7, BRANCHED
 
 from robot_ik import Robot
-from robot_ik.ik import IKSolver, PoseTask, PositionTask, kernel, solve
+from robot_ik.ik import IKSolver, PoseTask, PositionTask, build_problem, dls, kernel, pinv, solve
 from robot_ik.ik.dls import DLSRule
 from robot_ik.ik.loop import LinearRule, clamp_normal, clamp_step
 from robot_ik.ik.pinv import PinvRule
@@ -114,6 +114,36 @@ def test_compiled_step_equals_the_python_rules(
         np.testing.assert_allclose(nxt, np.clip(theta + want, lower, upper), atol=1e-7 * scale)
         crossed += bool(np.any(theta + want <= lower) or np.any(theta + want >= upper))
     assert crossed >= 5  # the clamping was exercised
+
+
+@pytest.mark.parametrize("method", [dls, pinv])
+def test_the_step_of_a_problem_on_some_dofs_equals_the_python_rules(method: object) -> None:
+    """A frame that only some dofs move (the kernel gathers the active columns of the
+    full-width J): the solver's step, called and as the loop's advance, is the Python
+    rules' step on the active columns, and the advance moves only the active joints."""
+    robot = Robot.from_xml_string(BRANCHED)
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        q = robot.random_q(rng)
+        p, quat = robot.frame_pose(robot.random_q(rng), "hand")
+        problem = build_problem(robot, [PoseTask("hand", p, quat)], q0=q)
+        assert not problem.all_active
+        step = method.make_step(problem)  # type: ignore[attr-defined]
+        problem.evaluate_errors(q)
+        problem.evaluate_jacobian()
+        stack = problem.primary
+        theta = q[problem.active_dofs]
+        want = python_step(
+            stack.Ja, stack.e, theta, problem.lower, problem.upper, step.rule, stack.rank
+        )
+        np.testing.assert_allclose(step(stack.Ja, stack.e, q), want, rtol=1e-6, atol=1e-9)
+        nxt = step.advance(q, math.inf)
+        moved = np.flatnonzero(nxt != q)
+        assert set(moved.tolist()) <= set(problem.active_dofs.tolist())
+        np.testing.assert_allclose(
+            nxt[problem.active_dofs], np.clip(theta + want, problem.lower, problem.upper),
+            atol=1e-9,
+        )  # fmt: skip
 
 
 def test_a_non_finite_error_gives_no_step() -> None:

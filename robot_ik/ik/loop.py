@@ -372,10 +372,11 @@ class ClampedStep:
         return self.problem.integrate(q, self.dq.copy()) if ok else None
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
-        """The clamped step ``dq`` (na,) at ``q`` from the problem's stacked rows (``J``
-        and ``e`` must be the problem's own buffers), unbounded."""
-        if J is not self.problem.primary.Ja or e is not self.e:
-            raise ValueError("ClampedStep works on its problem's own J and e buffers")
+        """The clamped step ``dq`` (na,) at ``q`` for the active columns ``J`` (m, na)
+        and the error ``e`` (m,), unbounded (a plain :data:`Step`)."""
         x = q if self.scalar else self.problem.active_values(q)
-        kernel.advance(self.J, self.e, x, self.index, self.state, math.inf, x.copy())
-        return self.dq.copy()
+        state = self.state.copy()
+        state[kernel.P_ALL_ACTIVE] = 1.0  # J holds the active columns already
+        Jc, ec = np.ascontiguousarray(J, dtype=float), np.ascontiguousarray(e, dtype=float)
+        kernel.advance(Jc, ec, x, self.index, state, math.inf, x.copy())
+        return state[kernel.PARAMS + 2 * self.problem.na :].copy()
