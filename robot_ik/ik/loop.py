@@ -144,17 +144,16 @@ class Loop:
     ) -> None:
         self.problem = problem
         self.advance = advancer(problem, step)
-        self.max_step = max_step
-        self.settled = settled
-        self.patience = patience
-        self.settle_tol = settle_tol
+        # What every run reads, fetched once: (settings, the problem's operations).
+        self._bound = (
+            (max_step, settled, patience, settle_tol),
+            (problem.primary.e, problem.evaluate_errors, problem.evaluate_jacobian),
+        )
 
     def run(self, q0: FloatArray, max_iter: int, pos_tol: float, rot_tol: float) -> LocalOutcome:
         """The local solve from ``q0`` (see :func:`iterate` for the arguments)."""
-        problem, advance, max_step = self.problem, self.advance, self.max_step
-        settled, patience, settle_tol = self.settled, self.patience, self.settle_tol
-        e, ev, jac = problem.primary.e, problem.evaluate_errors, problem.evaluate_jacobian
-        frame_tasks = problem.frame_tasks
+        (max_step, settled, patience, settle_tol), (e, ev, jac) = self._bound
+        advance, frame_tasks = self.advance, self.problem.frame_tasks
         settling = settle_tol is not None and max_iter >= 2
         limit = max_iter - 1 if settling else max_iter
         before = -1.0  # the best cost before the settle step (-1: not taken yet)
