@@ -96,8 +96,10 @@ def _lu_solve(A, rhs, W, x):
     """``A x = rhs`` by LU with partial pivoting in the work matrix ``W`` (as LAPACK
     ``dgesv``); returns ``info > 0`` for an exactly singular ``A`` (``x`` unusable)."""
     n = A.shape[0]
-    W[:, :] = A
-    x[:] = rhs
+    for i in range(n):  # loops: slice assignment costs seconds to compile
+        x[i] = rhs[i]
+        for j in range(n):
+            W[i, j] = A[i, j]
     for j in range(n):
         p = j
         for i in range(j + 1, n):
@@ -126,9 +128,18 @@ def _lu_solve(A, rhs, W, x):
 @njit(cache=True)
 def _shift(A, value, B):
     """``B = A + value I``."""
-    B[:, :] = A
-    for i in range(A.shape[0]):
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            B[i, j] = A[i, j]
         B[i, i] += value
+
+
+@njit(cache=True)
+def _zero(x):
+    """``x = 0``."""
+    for i in range(x.shape[0]):
+        x[i] = 0.0
 
 
 @njit(cache=True)
@@ -189,7 +200,7 @@ def _least_squares(Jf, v, params, deficient, x):
     if m > n:
         A, b = _normal_equations(Jf, v)
         if not normal_solve(A, b, params, deficient, x):
-            x[:] = 0.0
+            _zero(x)
         return
     G = np.zeros((m, m))
     for i in range(m):
@@ -199,7 +210,7 @@ def _least_squares(Jf, v, params, deficient, x):
                 t += Jf[i, k] * Jf[j, k]
             G[i, j] = G[j, i] = t
     y = np.empty(m)
-    x[:] = 0.0
+    _zero(x)
     if normal_solve(G, v, params, False, y):
         for i in range(m):
             for k in range(n):
@@ -244,7 +255,7 @@ def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
                 for c in range(nf):
                     Af[a, c] = A[i, free[c]]
             if not normal_solve(Af, rhs, params, rank < nf, x):
-                x[:] = 0.0
+                _zero(x)
         else:
             m = Ja.shape[0]
             v2 = v.copy()
@@ -314,7 +325,8 @@ def advance(J, e, q, index, state, max_step, out):
     else:
         Ja = np.empty((J.shape[0], n))
         for c in range(n):
-            Ja[:, c] = J[:, index[1, c]]
+            for k in range(J.shape[0]):
+                Ja[k, c] = J[k, index[1, c]]
     v = np.empty(e.shape[0])
     for k in range(e.shape[0]):
         v[k] = -e[k]
@@ -324,7 +336,7 @@ def advance(J, e, q, index, state, max_step, out):
     if tall:  # the normal equations are formed once, kept for the clamping
         A, b = _normal_equations(Ja, v)
         if not normal_solve(A, b, params, params[P_RANK] < n, dq):
-            dq[:] = 0.0
+            _zero(dq)
     else:
         _least_squares(Ja, v, params, False, dq)
     if params[P_LIMITED] != 0.0:
