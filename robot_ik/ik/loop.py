@@ -147,7 +147,7 @@ class Loop:
         # What every run reads, fetched once: (settings, the problem's operations).
         self._bound = (
             (max_step, settled, patience, settle_tol),
-            (problem.primary.e, problem.evaluate_errors, problem.evaluate_jacobian),
+            (problem.primary.e, problem.errors_at, problem.jacobian_here),
         )
 
     def run(self, q0: FloatArray, max_iter: int, pos_tol: float, rot_tol: float) -> LocalOutcome:
@@ -199,12 +199,12 @@ class Loop:
 
 
 def advancer(problem: IKProblem, step: Step) -> Advance:
-    """The loop's ``advance(q, max_step)`` for ``step``: its own :meth:`~ClampedStep.advance`
-    when it has one (the compiled step), else ``q ⊕ dq`` with ``dq = step(J, e, q)``
+    """The loop's ``advance(q, max_step)`` for ``step``: its own (:meth:`ClampedStep.make_advance`,
+    the compiled step) when it has one, else ``q ⊕ dq`` with ``dq = step(J, e, q)``
     scaled to ``‖dq‖₂ ≤ max_step`` and the result clipped into the limits."""
-    own: Advance | None = getattr(step, "advance", None)
-    if own is not None:
-        return own
+    make: Callable[[], Advance] | None = getattr(step, "make_advance", None)
+    if make is not None:
+        return make()
     e, J, integ = problem.primary.e, problem.primary.Ja, problem.integrate
     sqrt = math.sqrt
 
@@ -369,6 +369,19 @@ class ClampedStep:
         theta = self.problem.active_values(q)
         ok = kernel.advance(self.J, self.e, theta, self.index, self.state, max_step, theta.copy())
         return self.problem.integrate(q, self.dq.copy()) if ok else None
+
+    def make_advance(self) -> Advance:
+        """:meth:`advance` as a closure over the buffers (what :func:`advancer` gives
+        the loop)."""
+        if not self.scalar:
+            return self.advance
+        J, e, index, state, run = self.J, self.e, self.index, self.state, kernel.advance
+
+        def advance(q: FloatArray, max_step: float) -> FloatArray | None:
+            out = q.copy()
+            return out if run(J, e, q, index, state, max_step, out) else None
+
+        return advance
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
         """The clamped step ``dq`` (na,) at ``q`` for the active columns ``J`` (m, na)

@@ -207,9 +207,27 @@ class IKProblem:
         self._qindex: list[int] = self.active_dofs.tolist()  # scalar robots: qpos = dof
         self._lo: list[float] = self.lower.tolist()
         self._hi: list[float] = self.upper.tolist()
-        self._qpos = robot.data.qpos
-        self._kinematics = partial(mujoco.mj_kinematics, robot.model, robot.data)
-        self._com = partial(mujoco.mj_comPos, robot.model, robot.data)
+        kinematics = partial(mujoco.mj_kinematics, robot.model, robot.data)
+        com = partial(mujoco.mj_comPos, robot.model, robot.data)
+        qpos, write_errors, write_jacobians = (
+            robot.data.qpos,
+            self.primary.write_errors,
+            self.primary.write_jacobians,
+        )
+
+        def errors_at(q: FloatArray) -> tuple[float, float]:
+            qpos[:] = q
+            kinematics()
+            return write_errors()
+
+        def jacobian() -> None:
+            com()
+            write_jacobians()
+
+        #: :meth:`evaluate_errors` and :meth:`evaluate_jacobian` as closures over the
+        #: buffers (what the solvers' loop calls).
+        self.errors_at: Callable[[FloatArray], tuple[float, float]] = errors_at
+        self.jacobian_here: Callable[[], None] = jacobian
 
     # ------------------------------------------------------------ inspection
     @property
@@ -249,15 +267,12 @@ class IKProblem:
     def evaluate_errors(self, q: FloatArray) -> tuple[float, float]:
         """Kinematics at a validated ``q`` (nq,) and the primary error rows
         (``primary.e``); returns the largest position [m] and orientation [rad] error."""
-        self._qpos[:] = q
-        self._kinematics()
-        return self.primary.write_errors()
+        return self.errors_at(q)
 
     def evaluate_jacobian(self) -> None:
         """The primary Jacobian (``primary.J``, ``primary.Ja``) at the ``q`` of the last
         :meth:`evaluate_errors`."""
-        self._com()
-        self.primary.write_jacobians()
+        self.jacobian_here()
 
     def evaluate_secondary(self) -> None:
         """The secondary stack's error and Jacobian at the ``q`` of the last
