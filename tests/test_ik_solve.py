@@ -600,3 +600,22 @@ def test_clamping_on_the_normal_equations_matches_clamping_on_the_jacobian(seed:
         got = clamp_normal(J.T @ J, J.T @ v, dq, lo, hi, normal)
         np.testing.assert_allclose(got, want, atol=1e-10)
         assert np.all(got >= lo) and np.all(got <= hi)
+
+
+def test_a_handed_over_result_equals_the_constructed_one_and_is_read_only() -> None:
+    """``IKResult.handed_over`` keeps a loop's own array (made read-only) and copies one
+    that is a view of something else, and equals the result built field by field."""
+    own = np.array([0.1, -0.2, 0.3])
+    got = IKResult.handed_over(own, True, 1e-4, 2e-3, 3, "dls", 0.5)
+    built = IKResult(np.array([0.1, -0.2, 0.3]), True, 1e-4, 2e-3, 3, "dls", 0, 0.5)
+    for name in ("converged", "position_error", "orientation_error", "iterations", "method"):
+        assert getattr(got, name) == getattr(built, name), name
+    assert (got.restarts, got.cost) == (built.restarts, built.cost)
+    np.testing.assert_array_equal(got.q, built.q)
+    assert got.q is own and not own.flags.writeable
+    with pytest.raises(ValueError):
+        got.q[0] = 1.0
+    base = np.zeros(6)
+    view = IKResult.handed_over(base[:3], False, 0.0, 0.0, 0, "dls", 0.0)
+    base[0] = 7.0  # the caller's buffer changes; the result does not
+    assert view.q[0] == 0.0 and not view.q.flags.writeable
