@@ -10,7 +10,10 @@ loop: it sees a task only through :meth:`~robot_ik.ik.tasks.Task.write_error` an
 :meth:`~robot_ik.ik.tasks.Task.write_jacobian`.
 
 The step of ``dls`` and ``pinv`` is :class:`ClampedStep`: a linear rule (:class:`LinearRule`)
-on the normal equations with joint clamping.
+on the normal equations with joint clamping. Its :meth:`ClampedStep.advance` takes the
+whole iteration after the tasks' rows (the step, its bound and the integration) in one
+compiled call (:func:`robot_ik.ik.kernel.advance`); a step of another method is a plain
+function, and the loop bounds and integrates its ``dq`` itself (:func:`advancer`).
 """
 
 from __future__ import annotations
@@ -22,10 +25,14 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from robot_ik.ik.problem import IKProblem, active_index
+from robot_ik.ik import kernel
+from robot_ik.ik.problem import IKProblem
 
 FloatArray = NDArray[np.float64]
 Step = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
+#: ``advance(q, max_step)``: the next iterate after a step from ``q`` (the tasks' rows
+#: written at ``q``), or ``None`` when the step is not finite.
+Advance = Callable[[FloatArray, float], FloatArray | None]
 
 #: Default bound on ``‖dq‖₂`` per iteration [rad or m] of the Jacobian methods.
 MAX_STEP = 0.5
@@ -35,10 +42,13 @@ PATIENCE = 8
 __all__ = [
     "MAX_STEP",
     "PATIENCE",
+    "Advance",
     "ClampedStep",
     "LinearRule",
     "LocalOutcome",
+    "Loop",
     "Step",
+    "advancer",
     "clamp_normal",
     "clamp_step",
     "iterate",
@@ -58,6 +68,11 @@ class LinearRule(Protocol):
 
     def normal(self, A: FloatArray, b: FloatArray, *, deficient: bool = False) -> FloatArray | None:
         """``dq`` (n,) from ``A`` (n, n) and ``b`` (n,), or ``None``."""
+        ...
+
+    def kernel_params(self) -> tuple[int, float, bool, float, float]:
+        """The rule for the compiled step: ``(code, damping, adaptive, ε², λ_max)``
+        with ``code`` one of :data:`robot_ik.ik.kernel.RULE_DLS` / ``RULE_PINV``."""
         ...
 
 
@@ -106,55 +121,103 @@ def iterate(
             ``max_iter - 1`` iterations, then one more from its result, without
             evaluating that result twice.
     """
-    e, J = problem.primary.e, problem.primary.Ja
-    ev, jac, integ = problem.evaluate_errors, problem.evaluate_jacobian, problem.integrate
-    sqrt = math.sqrt
-    frame_tasks = problem.frame_tasks
-    settling = settle_tol is not None and max_iter >= 2
-    limit = max_iter - 1 if settling else max_iter
-    before = -1.0  # the best cost before the settle step (-1: not taken yet)
-    # Every iterate is a new array (integrate), so the best one is kept by reference.
-    q = best_q = q0.copy()
-    best = best_pe = best_re = math.inf
-    since = it = 0
-    converged = False
-    while True:
-        pe, re = ev(q)
-        c = float(e.dot(e))  # the method: no array-function dispatch
-        if c < best:
-            since = 0 if c < 0.999 * best else since + 1
-            best_q, best, best_pe, best_re = q, c, pe, re
-        else:
-            since += 1
-        # A problem of joint-space tasks only (posture) is met when its cost is.
-        met = (pe <= pos_tol and re <= rot_tol) if frame_tasks else c <= pos_tol * pos_tol
-        converged = met and (settled is None or settled())
-        stop = it >= limit or since > patience
-        if not converged and stop:
-            converged = met
-        if converged:
-            best_q, best, best_pe, best_re = q, c, pe, re
-            break
-        if stop:
-            if not settling or before >= 0.0:
+    loop = Loop(
+        problem, step, max_step=max_step, settled=settled, patience=patience, settle_tol=settle_tol
+    )
+    return loop.run(q0, max_iter, pos_tol, rot_tol)
+
+
+class Loop:
+    """:func:`iterate` with the problem, the step and the settings bound once, for a
+    caller that solves again and again (an :class:`~robot_ik.ik.solve.IKSolver`):
+    ``run(q0, max_iter, pos_tol, rot_tol)`` is ``iterate(problem, q0, step, ...)``."""
+
+    def __init__(
+        self,
+        problem: IKProblem,
+        step: Step,
+        *,
+        max_step: float = MAX_STEP,
+        settled: Callable[[], bool] | None = None,
+        patience: int = PATIENCE,
+        settle_tol: float | None = None,
+    ) -> None:
+        self.problem = problem
+        self.advance = advancer(problem, step)
+        # What every run reads, fetched once: (settings, the problem's operations).
+        self._bound = (
+            (max_step, settled, patience, settle_tol),
+            (problem.primary.e, problem.errors_at, problem.jacobian_here),
+        )
+
+    def run(self, q0: FloatArray, max_iter: int, pos_tol: float, rot_tol: float) -> LocalOutcome:
+        """The local solve from ``q0`` (see :func:`iterate` for the arguments)."""
+        (max_step, settled, patience, settle_tol), (e, ev, jac) = self._bound
+        advance, frame_tasks = self.advance, self.problem.frame_tasks
+        settling = settle_tol is not None and max_iter >= 2
+        limit = max_iter - 1 if settling else max_iter
+        before = -1.0  # the best cost before the settle step (-1: not taken yet)
+        # Every iterate is a new array (advance), so the best one is kept by reference.
+        q = best_q = q0.copy()
+        best = best_pe = best_re = math.inf
+        since = it = 0
+        converged = False
+        while True:
+            pe, re = ev(q)
+            c = float(e.dot(e))  # the method: no array-function dispatch
+            if c < best:
+                since = 0 if c < 0.999 * best else since + 1
+                best_q, best, best_pe, best_re = q, c, pe, re
+            else:
+                since += 1
+            # A problem of joint-space tasks only (posture) is met when its cost is.
+            met = (pe <= pos_tol and re <= rot_tol) if frame_tasks else c <= pos_tol * pos_tol
+            converged = met and (settled is None or settled())
+            stop = it >= limit or since > patience
+            if not converged and stop:
+                converged = met
+            if converged:
+                best_q, best, best_pe, best_re = q, c, pe, re
                 break
-            before = best
-            limit, since = it + 1, 0
-            if c != best:  # the settle step starts from the best iterate
-                q = best_q
-                ev(q)
-        jac()
+            if stop:
+                if not settling or before >= 0.0:
+                    break
+                before = best
+                limit, since = it + 1, 0
+                if c != best:  # the settle step starts from the best iterate
+                    q = best_q
+                    ev(q)
+            jac()
+            nxt = advance(q, max_step)
+            if nxt is None:  # NaN or inf: never take the step
+                break
+            q = nxt
+            it += 1
+        if not converged and before >= 0.0 and settle_tol is not None:
+            converged = before - best <= settle_tol * before
+        return LocalOutcome(best_q, converged, best_pe, best_re, it, best)
+
+
+def advancer(problem: IKProblem, step: Step) -> Advance:
+    """The loop's ``advance(q, max_step)`` for ``step``: its own (:meth:`ClampedStep.make_advance`,
+    the compiled step) when it has one, else ``q ⊕ dq`` with ``dq = step(J, e, q)``
+    scaled to ``‖dq‖₂ ≤ max_step`` and the result clipped into the limits."""
+    make: Callable[[], Advance] | None = getattr(step, "make_advance", None)
+    if make is not None:
+        return make()
+    e, J, integ = problem.primary.e, problem.primary.Ja, problem.integrate
+    sqrt = math.sqrt
+
+    def advance(q: FloatArray, max_step: float) -> FloatArray | None:
         dq = step(J, e, q)
         m = sqrt(float(dq.dot(dq)))
-        if not m < 1e300:  # NaN or inf: never take the step
-            break
+        if not m < 1e300:  # NaN or inf
+            return None
         if m > max_step:
             dq *= max_step / m
-        q = integ(q, dq)
-        it += 1
-    if not converged and before >= 0.0 and settle_tol is not None:
-        converged = before - best <= settle_tol * before
-    return LocalOutcome(best_q, converged, best_pe, best_re, it, best)
+        return integ(q, dq)
+
+    return advance
 
 
 def clamp_step(
@@ -257,67 +320,75 @@ def clamp_normal(
 
 
 class ClampedStep:
-    """The step ``dq = rule(J, -e)`` with joint clamping (:func:`clamp_step`; on a tall
-    ``J``, :func:`clamp_normal` on ``JᵀJ`` formed once, with ``rule.normal``), for
-    :func:`iterate`. Owns its normal-equation buffers (one problem, one solve at a time).
+    """The step ``dq = rule(J, -e)`` with joint clamping, for :func:`iterate`.
+
+    The arithmetic is :func:`robot_ik.ik.kernel.advance`, one compiled call: on a tall
+    ``J`` the rule on ``JᵀJ`` formed once and :func:`clamp_normal`'s re-solves on its
+    blocks, else the rule on ``J`` and :func:`clamp_step`'s (those two functions are the
+    same rules in Python). :meth:`advance` also bounds the step and integrates it; called,
+    the object returns the step ``dq`` alone. Owns its buffers (one problem, one solve at
+    a time).
     """
 
     def __init__(self, problem: IKProblem, rule: LinearRule) -> None:
         self.problem = problem
         self.rule = rule
-        self.limited = bool(problem.limited.any())
-        # Where the active dofs sit in q (scalar robots): a slice or a list; else None.
-        index = active_index(problem.active_dofs) if problem.scalar else None
-        self.index: slice | list[int] | None = (
-            index if index is None or isinstance(index, slice) else list(index.tolist())
-        )
-        self.lower: list[float] = problem.lower.tolist()
-        self.upper: list[float] = problem.upper.tolist()
+        self.scalar = problem.scalar
+        stack = problem.primary
+        self.J, self.e = stack.J, stack.e
+        dofs = problem.active_dofs
         n = problem.na
-        m = problem.dim
-        self.tall = m > n
-        self.rank = problem.primary.rank
-        self.deficient = self.rank < n
-        self.A = np.zeros((n, n))
-        self.b = np.zeros(n)
-        self.v = np.zeros(m)
+        # Row 0: where each active dof's coordinate sits in what the kernel integrates
+        # (q itself on scalar robots, else the active values); row 1: its column in J.
+        self.index = np.ascontiguousarray(
+            np.stack([dofs if problem.scalar else np.arange(n), dofs]), dtype=np.int64
+        )
+        code, damping, adaptive, eps2, lambda_max = rule.kernel_params()
+        # The kernel's state: the settings, the limits, then the step it writes.
+        state = np.zeros(kernel.PARAMS + 3 * n)
+        state[kernel.P_RULE] = code
+        state[kernel.P_DAMPING] = damping
+        state[kernel.P_ADAPTIVE] = float(adaptive)
+        state[kernel.P_EPS2] = eps2
+        state[kernel.P_LAMBDA_MAX] = lambda_max
+        state[kernel.P_RANK] = stack.rank
+        state[kernel.P_LIMITED] = float(problem.limited.any())
+        state[kernel.P_ALL_ACTIVE] = float(problem.all_active)
+        state[kernel.PARAMS : kernel.PARAMS + n] = problem.lower
+        state[kernel.PARAMS + n : kernel.PARAMS + 2 * n] = problem.upper
+        self.state = state
+        self.dq = state[kernel.PARAMS + 2 * n :]  # a view: the step the kernel wrote
+
+    def advance(self, q: FloatArray, max_step: float) -> FloatArray | None:
+        """The next iterate ``clip(q ⊕ dq)`` (a new array) with ``‖dq‖₂ ≤ max_step``, or
+        ``None`` when the step is not finite."""
+        if self.scalar:
+            out = q.copy()
+            ok = kernel.advance(self.J, self.e, q, self.index, self.state, max_step, out)
+            return out if ok else None
+        theta = self.problem.active_values(q)
+        ok = kernel.advance(self.J, self.e, theta, self.index, self.state, max_step, theta.copy())
+        return self.problem.integrate(q, self.dq.copy()) if ok else None
+
+    def make_advance(self) -> Advance:
+        """:meth:`advance` as a closure over the buffers (what :func:`advancer` gives
+        the loop)."""
+        if not self.scalar:
+            return self.advance
+        J, e, index, state, run = self.J, self.e, self.index, self.state, kernel.advance
+
+        def advance(q: FloatArray, max_step: float) -> FloatArray | None:
+            out = q.copy()
+            return out if run(J, e, q, index, state, max_step, out) else None
+
+        return advance
 
     def __call__(self, J: FloatArray, e: FloatArray, q: FloatArray) -> FloatArray:
-        v = np.negative(e, out=self.v)
-        rule = self.rule
-        if self.tall:  # the same step as rule.solve, keeping JᵀJ for the clamping
-            JT = J.T
-            A = JT.dot(J, out=self.A)
-            b = JT.dot(v, out=self.b)
-            x = rule.normal(A, b, deficient=self.deficient)
-            dq = np.zeros(len(b)) if x is None else x
-        else:
-            dq = rule.solve(J, v)
-        if not self.limited:
-            return dq
-        th = self.theta(q)
-        # Plain Python on a handful of floats: cheaper than numpy's per-call overhead.
-        for d, t, lo_i, hi_i in zip(dq.tolist(), th, self.lower, self.upper, strict=True):
-            y = t + d
-            if y < lo_i or y > hi_i:
-                break
-        else:
-            return dq
-        lo = [a - t for a, t in zip(self.lower, th, strict=True)]
-        hi = [a - t for a, t in zip(self.upper, th, strict=True)]
-        if self.tall:
-            return clamp_normal(self.A, self.b, dq, lo, hi, self.normal)
-        return clamp_step(J, v, dq, np.array(lo), np.array(hi), rule.solve)
-
-    def normal(self, A: FloatArray, b: FloatArray) -> FloatArray | None:
-        """The rule on the normal equations of the free joints' columns, told whether
-        they are singular by construction (more of them than the rank bound)."""
-        return self.rule.normal(A, b, deficient=self.rank < A.shape[0])
-
-    def theta(self, q: FloatArray) -> list[float]:
-        """The active dofs' values at ``q`` as floats."""
-        index = self.index
-        if index is None:
-            return list(self.problem.active_values(q).tolist())
-        ql: list[float] = q.tolist()
-        return ql[index] if isinstance(index, slice) else [ql[i] for i in index]
+        """The clamped step ``dq`` (na,) at ``q`` for the active columns ``J`` (m, na)
+        and the error ``e`` (m,), unbounded (a plain :data:`Step`)."""
+        x = q if self.scalar else self.problem.active_values(q)
+        state = self.state.copy()
+        state[kernel.P_ALL_ACTIVE] = 1.0  # J holds the active columns already
+        Jc, ec = np.ascontiguousarray(J, dtype=float), np.ascontiguousarray(e, dtype=float)
+        kernel.advance(Jc, ec, x, self.index, state, math.inf, x.copy())
+        return state[kernel.PARAMS + 2 * self.problem.na :].copy()

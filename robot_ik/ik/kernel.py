@@ -1,0 +1,440 @@
+"""The compiled arithmetic of one iteration of the Jacobian methods' loop (numba).
+
+:func:`advance` is the one kernel: from the stacked error ``e`` (m,) and Jacobian ``J``
+(m, nv) that the tasks wrote into the loop's buffers (whatever the tasks are), it forms
+the normal equations of the active columns, solves them with the method's linear rule
+(damped least squares or the pseudo-inverse), clamps the joints that would cross their
+limits and re-solves over the others (Baerlocher & Boulic 2004), bounds ``‖dq‖₂``, and
+integrates the hinge and slide coordinates with the clip into the limits. It does in one
+call what :class:`~robot_ik.ik.loop.ClampedStep` and :meth:`IKProblem.integrate
+<robot_ik.ik.problem.IKProblem.integrate>` did in twenty numpy calls, whose per-call
+overhead dominated on the 6 × 6 systems of IK.
+
+The rules are those of :func:`robot_ik.ik.dls.dls_normal` and
+:func:`robot_ik.ik.pinv.pinv_normal`, with the same sequence of shifts; the
+factorizations (Cholesky, LU with partial pivoting) are written out here, so a step
+agrees with the LAPACK one to rounding.
+
+Every array is float64 (int64 for indices) and C-contiguous; ``cache=True`` keeps the
+compiled code on disk beside the module, so only the first import on a machine compiles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from robot_ik.rotations import unit_quat_matrix_entries
+
+__all__ = [
+    "PARAMS",
+    "P_ADAPTIVE",
+    "P_ALL_ACTIVE",
+    "P_DAMPING",
+    "P_EPS2",
+    "P_LAMBDA_MAX",
+    "P_LIMITED",
+    "P_RANK",
+    "P_RULE",
+    "RULE_DLS",
+    "RULE_PINV",
+    "advance",
+    "clip_into",
+    "normal_solve",
+    "pose_axes_error",
+    "pose_axes_jacobian",
+    "write_pose_goal",
+]
+
+#: The linear rules, by code (``state[P_RULE]``).
+RULE_DLS = 0
+RULE_PINV = 1
+#: Where each setting sits in the ``state`` vector of :func:`advance`.
+P_RULE, P_DAMPING, P_ADAPTIVE, P_EPS2, P_LAMBDA_MAX, P_RANK, P_LIMITED, P_ALL_ACTIVE = range(8)
+#: The number of settings at the head of the ``state`` vector of :func:`advance`.
+PARAMS = 8
+
+
+@njit(cache=True)
+def _cholesky_solve(A, rhs, L, x):
+    """``A x = rhs`` for a symmetric ``A`` (its lower triangle) by Cholesky into the work
+    matrix ``L``; returns ``(info, smallest pivot L_ii)``, ``info > 0`` when ``A`` is not
+    positive definite (as LAPACK ``dposv``)."""
+    n = A.shape[0]
+    smallest = math.inf
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return j + 1, 0.0
+        d = math.sqrt(s)
+        L[j, j] = d
+        smallest = min(smallest, d)
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    for i in range(n):  # L y = rhs
+        t = rhs[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    return 0, smallest
+
+
+@njit(cache=True)
+def _lu_solve(A, rhs, W, x):
+    """``A x = rhs`` by LU with partial pivoting in the work matrix ``W`` (as LAPACK
+    ``dgesv``); returns ``info > 0`` for an exactly singular ``A`` (``x`` unusable)."""
+    n = A.shape[0]
+    for i in range(n):  # loops: slice assignment costs seconds to compile
+        x[i] = rhs[i]
+        for j in range(n):
+            W[i, j] = A[i, j]
+    for j in range(n):
+        p = j
+        for i in range(j + 1, n):
+            if abs(W[i, j]) > abs(W[p, j]):
+                p = i
+        if W[p, j] == 0.0:
+            return j + 1
+        if p != j:
+            for k in range(n):
+                W[j, k], W[p, k] = W[p, k], W[j, k]
+            x[j], x[p] = x[p], x[j]
+        for i in range(j + 1, n):
+            f = W[i, j] / W[j, j]
+            W[i, j] = f
+            for k in range(j + 1, n):
+                W[i, k] -= f * W[j, k]
+            x[i] -= f * x[j]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= W[i, k] * x[k]
+        x[i] = t / W[i, i]
+    return 0
+
+
+@njit(cache=True)
+def _shift(A, value, B):
+    """``B = A + value I``."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            B[i, j] = A[i, j]
+        B[i, i] += value
+
+
+@njit(cache=True)
+def _zero(x):
+    """``x = 0``."""
+    for i in range(x.shape[0]):
+        x[i] = 0.0
+
+
+@njit(cache=True)
+def _trace(A):
+    """``tr A``."""
+    t = 0.0
+    for i in range(A.shape[0]):
+        t += A[i, i]
+    return t
+
+
+@njit(cache=True)
+def normal_solve(A, rhs, params, deficient, x):
+    """``x`` from the normal equations ``A x = rhs`` by the rule in ``params``; returns
+    whether there is a step (``False``: a zero step, as ``None`` from the rules).
+
+    DLS: the sequence of :func:`robot_ik.ik.dls.dls_normal` (``A + λI`` with the fixed
+    damping, the adaptive part from the smallest Cholesky pivot, or at once when
+    ``deficient``, then ``1e-9 · trace`` if still not positive definite). Pinv: LU, and
+    on an exactly singular ``A`` the ``1e-9 · trace`` shift of
+    :func:`robot_ik.ik.pinv.pinv_normal`.
+    """
+    n = A.shape[0]
+    B = np.empty((n, n))
+    W = np.empty((n, n))
+    if params[P_RULE] == RULE_PINV:
+        if _lu_solve(A, rhs, W, x) == 0:
+            return True
+        _shift(A, 1e-9 * max(_trace(A), 1e-12), B)
+        return _lu_solve(B, rhs, W, x) == 0
+    damping, eps2, lambda_max = params[P_DAMPING], params[P_EPS2], params[P_LAMBDA_MAX]
+    adaptive = params[P_ADAPTIVE] != 0.0
+    if adaptive and deficient:
+        _shift(A, damping + lambda_max, B)
+        adaptive = False  # the adaptive part is in
+    else:
+        _shift(A, damping, B)
+    info, p = _cholesky_solve(B, rhs, W, x)
+    if adaptive:
+        s = p * p if info == 0 else 0.0
+        if s < eps2:
+            for i in range(n):
+                B[i, i] += lambda_max * (1.0 - s / eps2)
+            info, p = _cholesky_solve(B, rhs, W, x)
+    if info != 0:
+        t = 1e-9 * max(_trace(B), 1e-12)
+        for i in range(n):
+            B[i, i] += t
+        info, p = _cholesky_solve(B, rhs, W, x)
+    return info == 0
+
+
+@njit(cache=True)
+def _least_squares(Jf, v, params, deficient, x):
+    """``x`` with ``Jf x ≈ v`` by the rule: on ``Jf Jfᵀ`` (then ``x = Jfᵀ y``) when
+    ``Jf`` is wide or square, else on ``Jfᵀ Jf`` (``deficient`` applies there)."""
+    m, n = Jf.shape
+    if m > n:
+        A, b = _normal_equations(Jf, v)
+        if not normal_solve(A, b, params, deficient, x):
+            _zero(x)
+        return
+    G = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            t = 0.0
+            for k in range(n):
+                t += Jf[i, k] * Jf[j, k]
+            G[i, j] = G[j, i] = t
+    y = np.empty(m)
+    _zero(x)
+    if normal_solve(G, v, params, False, y):
+        for i in range(m):
+            for k in range(n):
+                x[k] += Jf[i, k] * y[i]
+
+
+@njit(cache=True)
+def _clamp(Ja, v, A, b, d, lo, hi, params, tall):
+    """Clamp the joints of the step ``d`` that cross ``lo ≤ d ≤ hi`` onto the bound and
+    re-solve over the others, at most twice, then clip: :func:`robot_ik.ik.loop.clamp_normal`
+    on ``A = JaᵀJa``, ``b = Jaᵀv`` (``tall``), else :func:`robot_ik.ik.loop.clamp_step`
+    on ``Ja``."""
+    n = d.shape[0]
+    rank = params[P_RANK]
+    fixed = np.zeros(n, dtype=np.bool_)
+    free = np.empty(n, dtype=np.int64)
+    for _ in range(2):
+        newly = 0
+        for i in range(n):
+            if not fixed[i] and (d[i] < lo[i] or d[i] > hi[i]):
+                fixed[i] = True
+                newly += 1
+                d[i] = lo[i] if d[i] < lo[i] else hi[i]
+        nf = 0
+        for i in range(n):
+            if not fixed[i]:
+                free[nf] = i
+                nf += 1
+        if newly == 0 or nf == 0:
+            break
+        x = np.empty(nf)
+        if tall:
+            rhs = np.empty(nf)
+            Af = np.empty((nf, nf))
+            for a in range(nf):
+                i = free[a]
+                t = b[i]
+                for j in range(n):
+                    if fixed[j]:
+                        t -= A[i, j] * d[j]
+                rhs[a] = t
+                for c in range(nf):
+                    Af[a, c] = A[i, free[c]]
+            if not normal_solve(Af, rhs, params, rank < nf, x):
+                _zero(x)
+        else:
+            m = Ja.shape[0]
+            v2 = v.copy()
+            Jf = np.empty((m, nf))
+            for k in range(m):
+                for j in range(n):
+                    if fixed[j]:
+                        v2[k] -= Ja[k, j] * d[j]
+                for c in range(nf):
+                    Jf[k, c] = Ja[k, free[c]]
+            _least_squares(Jf, v2, params, False, x)
+        for a in range(nf):
+            d[free[a]] = x[a]
+    for i in range(n):
+        d[i] = min(max(d[i], lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _normal_equations(Ja, v):
+    """``A = JaᵀJa`` and ``b = Jaᵀv``: plain loops on the small systems of one arm (a
+    BLAS call costs more than the arithmetic there), BLAS on a humanoid's."""
+    m, n = Ja.shape
+    if m * n * n > 4096:
+        return Ja.T @ Ja, Ja.T @ v
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    for k in range(m):
+        for i in range(n):
+            a = Ja[k, i]
+            b[i] += a * v[k]
+            for j in range(i + 1):
+                A[i, j] += a * Ja[k, j]
+    for i in range(n):
+        for j in range(i):
+            A[j, i] = A[i, j]
+    return A, b
+
+
+@njit(cache=True)
+def advance(J, e, q, index, state, max_step, out):
+    """One step of the clamped linear rule from ``q``: the next iterate.
+
+    Args:
+        J: the stacked weighted Jacobian, full width (m, nv).
+        e: the stacked weighted error (m,); the step solves ``J dq ≈ -e``.
+        q: the hinge and slide coordinates the active dofs index (any length).
+        index: (2, na) int64: row 0, where each active dof's coordinate sits in ``q``;
+            row 1, its column in ``J``.
+        state: ``PARAMS + 3 na`` numbers: the rule and its settings (``P_*``), the lower
+            and the upper limits of the active coordinates, and (output) the bounded
+            step ``dq`` (na) [rad or m].
+        max_step: bound on ``‖dq‖₂`` [rad or m].
+        out: output like ``q``, a copy of it on entry: the active coordinates are
+            overwritten with ``clip(q + dq)``.
+
+    Returns:
+        whether the step is finite (else ``dq`` and ``out`` are not to be used).
+    """
+    n = index.shape[1]
+    qi = index[0]
+    params = state[:PARAMS]
+    lower = state[PARAMS : PARAMS + n]
+    upper = state[PARAMS + n : PARAMS + 2 * n]
+    dq = state[PARAMS + 2 * n :]
+    if params[P_ALL_ACTIVE] != 0.0:
+        Ja = J
+    else:
+        Ja = np.empty((J.shape[0], n))
+        for c in range(n):
+            for k in range(J.shape[0]):
+                Ja[k, c] = J[k, index[1, c]]
+    v = np.empty(e.shape[0])
+    for k in range(e.shape[0]):
+        v[k] = -e[k]
+    tall = Ja.shape[0] > n
+    A = np.empty((0, 0))
+    b = np.empty(0)
+    if tall:  # the normal equations are formed once, kept for the clamping
+        A, b = _normal_equations(Ja, v)
+        if not normal_solve(A, b, params, params[P_RANK] < n, dq):
+            _zero(dq)
+    else:
+        _least_squares(Ja, v, params, False, dq)
+    if params[P_LIMITED] != 0.0:
+        crosses = False
+        for i in range(n):
+            y = q[qi[i]] + dq[i]
+            if y < lower[i] or y > upper[i]:
+                crosses = True
+        if crosses:
+            lo = np.empty(n)
+            hi = np.empty(n)
+            for i in range(n):
+                lo[i] = lower[i] - q[qi[i]]
+                hi[i] = upper[i] - q[qi[i]]
+            _clamp(Ja, v, A, b, dq, lo, hi, params, tall)
+    norm = 0.0
+    for i in range(n):
+        norm += dq[i] * dq[i]
+    norm = math.sqrt(norm)
+    if not norm < 1e300:  # NaN or inf: never take the step
+        return False
+    scale = max_step / norm if norm > max_step else 1.0
+    for i in range(n):
+        dq[i] *= scale
+        y = q[qi[i]] + dq[i]
+        out[qi[i]] = min(max(y, lower[i]), upper[i])
+    return True
+
+
+@njit(cache=True)
+def clip_into(q, lower, upper):
+    """Clip ``q`` into ``[lower, upper]`` in place; returns ``False`` (``q`` untouched)
+    when a value is not finite."""
+    for i in range(q.shape[0]):
+        if not math.isfinite(q[i]):
+            return False
+    for i in range(q.shape[0]):
+        q[i] = min(max(q[i], lower[i]), upper[i])
+    return True
+
+
+# ------------------------------------------------- the arithmetic of the pose task
+@njit(cache=True)
+def write_pose_goal(p, quat, goal):
+    """A pose goal into the buffer ``goal`` (22,): the position ``p`` (3) [m], the flat
+    rotation matrix (9) of the normalized ``quat`` (w, x, y, z), its x and y axes (6) and
+    the unit quaternion (4). Returns ``False``, writing nothing, unless every number is
+    finite and ``1e-18 < ‖quat‖² < inf`` (the caller then validates the slow way)."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    n2 = w * w + x * x + y * y + z * z
+    if not (1e-18 < n2 < math.inf and math.isfinite(p[0] + p[1] + p[2])):
+        return False
+    s = 1.0 / math.sqrt(n2)
+    w, x, y, z = w * s, x * s, y * s, z * s
+    m = unit_quat_matrix_entries(w, x, y, z)
+    goal[0], goal[1], goal[2] = p[0], p[1], p[2]
+    for i in range(9):
+        goal[3 + i] = m[i]
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        goal[12 + r] = m[3 * r]
+        goal[15 + r] = m[3 * r + 1]
+    goal[18], goal[19], goal[20], goal[21] = w, x, y, z
+    return True
+
+
+@njit(cache=True)
+def pose_axes_error(pos, rot, goal, wp, wr, e):
+    """The two-axis pose error of a frame's origin (Zhao & Badler 1994): ``e = [w_p (p -
+    p_g); w_r (r_x - r_x^g); w_r (r_y - r_y^g)]`` (9,) from the frame's position ``pos``
+    (3,) and flat rotation ``rot`` (9,), with ``goal`` = (p_g (3), flat R_g (9)).
+
+    Returns:
+        ``(‖p - p_g‖ [m], the angle between R and R_g [rad])``.
+    """
+    ex, ey, ez = pos[0] - goal[0], pos[1] - goal[1], pos[2] - goal[2]
+    e[0], e[1], e[2] = wp * ex, wp * ey, wp * ez
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        e[3 + r] = wr * (rot[3 * r] - goal[3 + 3 * r])
+        e[6 + r] = wr * (rot[3 * r + 1] - goal[4 + 3 * r])
+    c = -1.0
+    for i in range(9):
+        c += rot[i] * goal[3 + i]
+    c = min(1.0, max(-1.0, 0.5 * c))
+    return math.sqrt(ex * ex + ey * ey + ez * ez), math.acos(c)
+
+
+@njit(cache=True)
+def pose_axes_jacobian(J6, rot, wp, wr, J):
+    """The Jacobian (9, nv) of :func:`pose_axes_error` into ``J`` from the frame's
+    ``J6 = [J_p; J_ω]`` (6, nv): ``w_p J_p`` and ``w_r K J_ω`` with ``K = -[[r_x]×;
+    [r_y]×]``, since ``ṙ = ω × r = -[r]× ω``."""
+    for j in range(J6.shape[1]):
+        w0, w1, w2 = J6[3, j], J6[4, j], J6[5, j]
+        J[0, j] = wp * J6[0, j]
+        J[1, j] = wp * J6[1, j]
+        J[2, j] = wp * J6[2, j]
+        for a in range(2):  # a = 0: the x axis, 1: the y axis
+            r0, r1, r2 = rot[a], rot[3 + a], rot[6 + a]
+            J[3 + 3 * a, j] = wr * (r2 * w1 - r1 * w2)
+            J[4 + 3 * a, j] = wr * (r0 * w2 - r2 * w0)
+            J[5 + 3 * a, j] = wr * (r1 * w0 - r0 * w1)
