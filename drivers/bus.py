@@ -47,6 +47,7 @@ from robot_ik.drivers.errors import (
     ServoHardwareError,
 )
 from robot_ik.drivers.retry import ReplyTimer, RetryPolicy
+from robot_ik.drivers.sync_packets import Replies
 from robot_ik.drivers.tables import (
     Area,
     Register,
@@ -73,12 +74,21 @@ class BusStats:
 
 
 @dataclass(frozen=True)
-class _Plan:
-    """A checked (register, ids) pair of :meth:`ServoBus._plan`."""
+class Plan:
+    """A checked (register, ids) pair of :meth:`ServoBus.plan`, made once per pair.
+
+    Attributes:
+        register: the register, the same in every servo's table.
+        ids: the servo IDs, checked, in the caller's order.
+        label: for messages, ``"'Goal_Position' on ids=[1, 2]"``.
+        fast: what the bus made for a fast path of this pair (its packet
+            templates), or None.
+    """
 
     register: Register
     ids: list[int]
-    label: str  # for messages: "'Goal_Position' on ids=[1, 2]"
+    label: str
+    fast: Any = None
 
 
 class _Failure(Exception):
@@ -140,7 +150,7 @@ class ServoBus(ABC):
         self.return_delay = float(return_delay)
         self._models: dict[int, ServoModel] = {}
         # (register, ids) -> checked ids and register, for the control-loop calls.
-        self._plans: dict[tuple[str, tuple[int, ...]], _Plan] = {}
+        self._plans: dict[tuple[str, tuple[int, ...]], Plan] = {}
         for sid, name in (models or {}).items():
             self._learn_model(self._check_id(sid), model_by_name(name))
         self._open = False
@@ -288,19 +298,26 @@ class ServoBus(ABC):
         with contextlib.suppress(UnknownNameError):
             self._learn_model(sid, model_by_number(self.protocol, number))
 
-    def _plan(self, register: str, ids: Iterable[int]) -> _Plan:
-        """Checked ids and the register for ``register`` on ``ids``, cached: a
-        control loop asks for the same ones at every tick."""
+    def plan(self, register: str, ids: Iterable[int]) -> Plan:
+        """Checked ids and the register for ``register`` on ``ids``, cached (a control
+        loop asks for the same ones at every tick; a ping that learns a servo's
+        model starts over)."""
         key = (register, ids if isinstance(ids, tuple) else tuple(ids))
         plan = self._plans.get(key)
         if plan is None:
             id_list = self._ids(key[1])
+            reg = self._register(register, id_list)
             label = f"{register!r} on ids={id_list}"
-            plan = _Plan(self._register(register, id_list), id_list, label)
+            plan = Plan(reg, id_list, label, self._fast_templates(reg, id_list))
             if len(self._plans) >= 256:
                 self._plans.clear()
             self._plans[key] = plan
         return plan
+
+    def _fast_templates(self, register: Register, ids: list[int]) -> Any:
+        """A subclass's precomputed packets for a fast path of ``register`` on ``ids``
+        (:attr:`Plan.fast`); None: none."""
+        return None
 
     def model_of(self, sid: int) -> ServoModel:
         """The register table of servo ``sid`` (pinged, given, or the bus default)."""
@@ -342,17 +359,18 @@ class ServoBus(ABC):
         wire = self.request_size(request_params) * byte_ms + replies * self.return_delay * 1000
         self._sdk_set_slack(wire + margin * 1000, margin * 1000)
 
-    def _transact(self, what: str, fn: Callable[[], T]) -> T:
+    def _transact(self, what: str, fn: Callable[[], T], *, first: BaseException | None = None) -> T:
         """Run one transaction ``fn`` with the retry policy.
 
         ``fn`` raises :class:`_Failure` for a failed try. Disconnects trigger a
-        reopen of the port before the next try.
+        reopen of the port before the next try. ``first``: the first try was made
+        already (on a fast path) and failed with this; ``fn`` makes the retries.
         """
         if not self._open:
             raise BusError(f"bus on {self.port} is not open; use 'with bus:' or bus.open()")
         policy = self.retry_policy
-        last: BusError | None = None
-        for attempt in range(policy.retries + 1):
+        last = None if first is None else self._failed(what, first, 0)
+        for attempt in range(0 if first is None else 1, policy.retries + 1):
             if attempt:
                 self._stats["retries"] += 1
                 if not isinstance(last, BusTimeout):  # a timeout has waited its margin
@@ -367,25 +385,31 @@ class ServoBus(ABC):
                 if attempt == 0 and late is not None:  # Karn: no sample from a retry
                     self.reply_timer.observe(late)
                 return out
-            except _Failure as f:
-                last = f.error
-                if isinstance(f.error, BusTimeout):
-                    self._stats["timeouts"] += 1
-                    self.reply_timer.timed_out()
-                elif isinstance(f.error, BusCorruptPacket):
-                    self._stats["corrupt"] += 1
-                if not f.retry:
-                    raise f.error from None
-                log.debug("%s failed (try %d): %s", what, attempt + 1, f.error)
-            except (OSError, termios.error) as exc:  # serial.SerialException: port gone
-                self._needs_reopen = True
-                last = BusDisconnected(f"{what}: serial port {self.port} lost ({exc})")
-                log.debug("%s: port lost: %s", what, exc)
-            except PortNotFound as exc:
-                last = BusDisconnected(f"{what}: serial port {self.port} is gone ({exc})")
+            except (_Failure, OSError, termios.error, PortNotFound) as exc:
+                last = self._failed(what, exc, attempt)
         tries = policy.retries + 1
         assert last is not None
         raise type(last)(f"{last} (after {tries} {'try' if tries == 1 else 'tries'})") from None
+
+    def _failed(self, what: str, exc: BaseException, attempt: int) -> BusError:
+        """Count and classify the failure of one try; raise it if it is not retried."""
+        if isinstance(exc, _Failure):
+            if isinstance(exc.error, BusTimeout):
+                self._stats["timeouts"] += 1
+                self.reply_timer.timed_out()
+            elif isinstance(exc.error, BusCorruptPacket):
+                self._stats["corrupt"] += 1
+            if not exc.retry:
+                raise exc.error from None
+            log.debug("%s failed (try %d): %s", what, attempt + 1, exc.error)
+            return exc.error
+        if isinstance(exc, PortNotFound):
+            return BusDisconnected(f"{what}: serial port {self.port} is gone ({exc})")
+        if isinstance(exc, OSError | termios.error):  # serial.SerialException: port gone
+            self._needs_reopen = True
+            log.debug("%s: port lost: %s", what, exc)
+            return BusDisconnected(f"{what}: serial port {self.port} lost ({exc})")
+        raise exc
 
     def _reopen(self) -> None:
         with contextlib.suppress(Exception):
@@ -470,25 +494,54 @@ class ServoBus(ABC):
             BusTimeout, BusCorruptPacket: after the retries.
             ServoHardwareError: a servo flags a hardware error.
         """
-        plan = self._plan(register, ids)
+        plan = self.plan(register, ids)
         reg, id_list = plan.register, plan.ids
         what = f"sync read {plan.label}"
+        first: BaseException | None = None
+        if plan.fast is not None and self._open and not self._needs_reopen:
+            try:
+                out = self._fast_sync_read(plan, what)
+            except (_Failure, OSError, termios.error) as exc:
+                first = exc  # the first try: _transact counts it and retries
+            else:
+                if out is not None:
+                    return out
 
         def go() -> dict[int, int]:
             self._arm_timeout(4 + len(id_list), len(id_list))
             data, result = self._sdk_sync_read(reg.address, reg.size, id_list)
-            # A status error is never dropped, even when another reply failed.
-            for sid, (_, error) in data.items():
-                if error:
-                    self._check_status(sid, error, what)
-            if self._result_kind(result) != "ok":
-                raise self._fail(result, what)
-            if len(data) != len(id_list):
-                missing = [i for i in id_list if i not in data]
-                raise _Failure(BusTimeout(f"{what}: no reply from ids {missing}"), retry=True)
-            return {sid: reg.decode(data[sid][0]) for sid in id_list}
+            return self._sync_read_values(plan, data, result, what)
 
-        return self._transact(what, go)
+        return self._transact(what, go, first=first)
+
+    def _sync_read_values(
+        self, plan: Plan, data: Replies, result: int, what: str
+    ) -> dict[int, int]:
+        """``{id: value}`` of one try's replies ``data`` and SDK ``result``; raises the
+        failure (a status error first: it is never dropped, even when another reply
+        failed)."""
+        for sid, (_, error) in data.items():
+            if error:
+                self._check_status(sid, error, what)
+        if self._result_kind(result) != "ok":
+            raise self._fail(result, what)
+        if len(data) != len(plan.ids):
+            missing = [i for i in plan.ids if i not in data]
+            raise _Failure(BusTimeout(f"{what}: no reply from ids {missing}"), retry=True)
+        decode = plan.register.decode
+        return {sid: decode(data[sid][0]) for sid in plan.ids}
+
+    def _fast_sync_read(self, plan: Plan, what: str) -> dict[int, int] | None:
+        """One try of the sync read of ``plan`` on a subclass's fast path, counted as a
+        transaction; None: no fast path now (no try made). Failures raise as a
+        primitive's do."""
+        return None
+
+    def _fast_sync_write(self, plan: Plan, wire: list[int], what: str) -> bool:
+        """One try of a sync write of ``wire`` (:meth:`Register.to_wire` values, in
+        ``plan.ids`` order) on a subclass's fast path, counted as a transaction;
+        False: no fast path now (no try made)."""
+        return False
 
     def read_one(self, register: str, sid: int, *, allow_hw: bool = False) -> int:
         """Read ``register`` of one servo with a plain READ instruction.
@@ -528,11 +581,17 @@ class ServoBus(ABC):
             EepromLocked: EEPROM register while torque is on.
             ServoRejected: the servo refused the write.
         """
-        plan = self._plan(register, values)
+        plan = self.plan(register, values)
         reg, id_list = plan.register, plan.ids
         if reg.access != "RW":
             raise InputError(f"register {register} is read-only")
-        encoded = {sid: reg.encode(int(values[sid])) for sid in id_list}
+        ints = [int(values[sid]) for sid in id_list]
+        wire = reg.to_wire(ints)  # checks every value
+        use_sync = (len(id_list) > 1 and reg.area is Area.RAM) if sync is None else sync
+        if use_sync and reg.area is Area.RAM:
+            self._sync_write(plan, ints, wire)
+            return
+        encoded = {sid: reg.encode(v) for sid, v in zip(id_list, ints, strict=True)}
         if reg.area is Area.EEPROM:
             torque = self.read("Torque_Enable", id_list)
             on = [sid for sid, t in torque.items() if t]
@@ -541,16 +600,8 @@ class ServoBus(ABC):
                     f"cannot write EEPROM register {register} on ids {on}: torque is on; "
                     "disable torque first (set_torque(ids, False))"
                 )
-        use_sync = (len(id_list) > 1 and reg.area is Area.RAM) if sync is None else sync
         if use_sync:
-            what = f"sync write {plan.label}"
-
-            def go_sync() -> None:
-                result = self._sdk_sync_write(reg.address, reg.size, encoded)
-                if self._result_kind(result) != "ok":
-                    raise self._fail(result, what)
-
-            self._transact(what, go_sync)
+            self._sync_write(plan, ints, wire)
             return
         for sid in id_list:
             what = f"write {register!r}={reg.decode(encoded[sid])} on id {sid}"
@@ -563,6 +614,27 @@ class ServoBus(ABC):
                 self._check_status(sid, error, what, allow_hw=allow_hw)
 
             self._transact(what, go_one)
+
+    def _sync_write(self, plan: Plan, values: list[int], wire: list[int]) -> None:
+        """One sync write of ``values`` in ``plan.ids`` order (``wire``: as
+        :meth:`Register.to_wire` gave them, checked), retried."""
+        what = f"sync write {plan.label}"
+        first: BaseException | None = None
+        if plan.fast is not None and self._open and not self._needs_reopen:
+            try:
+                if self._fast_sync_write(plan, wire, what):
+                    return
+            except (_Failure, OSError, termios.error) as exc:
+                first = exc  # the first try: _transact counts it and retries
+        reg = plan.register
+        encoded = {sid: reg.encode(v) for sid, v in zip(plan.ids, values, strict=True)}
+
+        def go_sync() -> None:
+            result = self._sdk_sync_write(reg.address, reg.size, encoded)
+            if self._result_kind(result) != "ok":
+                raise self._fail(result, what)
+
+        self._transact(what, go_sync, first=first)
 
     def sync_read_positions(self, ids: Iterable[int]) -> dict[int, int]:
         """``Present_Position`` of each servo [ticks]."""

@@ -33,6 +33,7 @@ from typing import Any
 
 import dynamixel_sdk as dxl
 
+from robot_ik.drivers.bus import Plan
 from robot_ik.drivers.errors import BusCorruptPacket, BusError, ServoHardwareError, ServoRejected
 from robot_ik.drivers.port_io import WireTimedPortMixin
 from robot_ik.drivers.sdk_bus import SdkPortBus
@@ -106,6 +107,16 @@ class DynamixelBus(SdkPortBus):
         if self.fast_sync_read is None:
             self._learn_fast(frozenset(ids), fast, result == dxl.COMM_SUCCESS)
         return out, result
+
+    def _fast_read_wanted(self, ids: list[int]) -> bool:
+        return self._use_fast(ids)
+
+    def _fast_read_answered(self, ids: list[int], ok: bool) -> None:
+        if self.fast_sync_read is None:
+            self._learn_fast(frozenset(ids), True, ok)
+
+    def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:
+        return self._fast_replies(plan.register.size, plan.ids)
 
     def _learn_fast(self, key: frozenset[int], fast: bool, ok: bool) -> None:
         """Auto mode: does this chain answer Fast Sync Read? A failed Fast Sync Read is

@@ -27,10 +27,11 @@ from typing import Any
 import scservo_sdk as scs
 from scservo_sdk import scservo_def
 
+from robot_ik.drivers.bus import Plan
 from robot_ik.drivers.errors import BusError, ServoHardwareError
 from robot_ik.drivers.port_io import WireTimedPortMixin
 from robot_ik.drivers.sdk_bus import SdkPortBus
-from robot_ik.drivers.sync_packets import FeetechPackets
+from robot_ik.drivers.sync_packets import FeetechPackets, Replies
 
 log = logging.getLogger(__name__)
 VALID_BAUDRATES = (
@@ -83,6 +84,9 @@ class FeetechBus(SdkPortBus):
         if result != scs.COMM_SUCCESS:
             return {}, result
         return self._receive_sync(ids, size, lambda: self._read_replies(ids, size))
+
+    def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:
+        return self._read_replies(plan.ids, plan.register.size)
 
     def _status_problem(self, sid: int, error: int, what: str) -> BusError | None:
         if error:

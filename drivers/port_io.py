@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import time
 from typing import Any
 
@@ -43,8 +44,9 @@ class WireTimedPortMixin:
     * ``getCurrentTime()`` / ``isPacketTimeout()``: the SDKs' deadline rule on the
       monotonic clock (theirs read the wall clock, which can step).
 
-    The bus's own Sync Read (:mod:`~robot_ik.drivers.sync_packets`) reads with
-    :meth:`read_reply` and hands what it cannot parse back with :meth:`unread`.
+    The bus's own Sync Read (:mod:`~robot_ik.drivers.sync_packets`) goes through
+    :meth:`exchange` (or, on a port without a POSIX descriptor, :meth:`read_reply`)
+    and hands what it cannot parse back with :meth:`unread`.
     """
 
     slack_ms: float | None = None
@@ -56,6 +58,7 @@ class WireTimedPortMixin:
     #: (a sleep can overrun by the kernel's timer slack, 50 us by default).
     wake_early_ms: float = 0.2
     _pending: bytearray | None = None  # bytes read from the port, not yet asked for
+    _min_read: int = 0  # the port's VMIN now (pyserial opens it with 0)
     ser: Any
     packet_start_time: float
     packet_timeout: float
@@ -90,18 +93,93 @@ class WireTimedPortMixin:
         self.ser.reset_input_buffer()
         if self._pending:
             self._pending.clear()
+        self.set_min_read(0)  # the SDK's reads wait for any byte
 
-    def _fd(self) -> int | None:
+    def set_min_read(self, count: int) -> None:
+        """Set the terminal's ``VMIN`` to ``count`` (at most 255), if it is not that now.
+
+        On Linux's terminal line discipline, ``select`` reports a descriptor with
+        ``VMIN = n`` and ``VTIME = 0`` readable only once ``n`` bytes are in (a read
+        still returns what is there at once, the descriptor being non-blocking): a
+        wait for a chain's replies then wakes the process once, when the last one is
+        in, not once per reply. Where ``select`` ignores ``VMIN`` it wakes earlier,
+        which costs wake-ups, not correctness.
+        """
+        count = min(255, count)
+        fd = self.descriptor()
+        if count == self._min_read or fd is None:
+            return
+        attrs = termios.tcgetattr(fd)
+        attrs[6][termios.VMIN], attrs[6][termios.VTIME] = count, 0
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        self._min_read = count
+
+    def exchange(self, request: bytes, reply_size: int, timeout_ms: float) -> bytearray | None:
+        """Send ``request`` and collect up to ``reply_size`` bytes until ``timeout_ms``
+        [ms] after it was sent, on the descriptor itself: unread input dropped
+        (``tcflush``), one ``write``, then ``select`` (with ``VMIN`` at the reply
+        size, see :meth:`set_min_read`) and ``read`` until the bytes are in or the
+        deadline passes. The deadline is also the SDK's packet timeout, for the
+        SDK's parser if the bytes go back to it (:meth:`unread`).
+
+        Returns:
+            The bytes that came (fewer at a timeout or when the request could not
+            all be written, more when something extra came with them), or None if
+            the port has no POSIX descriptor (the caller takes the SDK's path).
+
+        Raises:
+            serial.SerialException: the port is gone (readable without data).
+            OSError: the descriptor failed (a vanished device).
+        """
+        fd = self.descriptor()
+        if fd is None:
+            return None
+        if self._pending:
+            self._pending.clear()
+        termios.tcflush(fd, termios.TCIFLUSH)
+        self.set_min_read(reply_size)
+        start = time.monotonic()
+        self.packet_start_time, self.packet_timeout = start * 1000.0, timeout_ms
+        if self._write_fd(fd, request) != len(request):
+            return bytearray()  # a request cut short gets no reply
+        deadline, buf = start + timeout_ms / 1000.0, bytearray()
+        while len(buf) < reply_size:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                break
+            buf += self._read_ready(fd)
+            if len(buf) < reply_size:  # where select did not wait for all of them
+                self.set_min_read(reply_size - len(buf))
+        return buf
+
+    def _read_ready(self, fd: int) -> bytes:
+        """What has arrived on ``fd``, which ``select`` reported readable."""
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise serial.SerialException(
+                f"{self.ser.port}: readable but returned no data (device disconnected?)"
+            )
+        return data
+
+    def descriptor(self) -> int | None:
         """The descriptor pyserial opened (None: not open, or not a POSIX port)."""
         ser = self.ser
         fd = getattr(ser, "fd", None)
         return fd if type(fd) is int and ser.is_open else None
 
     def writePort(self, packet: Any) -> int:
-        fd = self._fd()
+        fd = self.descriptor()
         if fd is None:
             return int(self.ser.write(packet))
-        data = memoryview(packet if isinstance(packet, bytes) else bytes(packet))
+        return self._write_fd(fd, packet if isinstance(packet, bytes) else bytes(packet))
+
+    @staticmethod
+    def _write_fd(fd: int, packet: bytes) -> int:
+        """Write ``packet`` on ``fd``: the bytes written (fewer if the port stays full)."""
+        data = memoryview(packet)
         try:
             done = os.write(fd, data)  # all of it, unless the output buffer is full
         except BlockingIOError:
@@ -115,7 +193,7 @@ class WireTimedPortMixin:
         return done
 
     def readPort(self, length: int) -> bytes:
-        fd = self._fd()
+        fd = self.descriptor()
         if fd is None:
             return self._read_serial(length)
         if self._pending is None:
@@ -141,7 +219,7 @@ class WireTimedPortMixin:
             time.sleep(left_ms / 1000)
         if self._pending is None:
             self._pending = bytearray()
-        pending, fd = self._pending, self._fd()
+        pending, fd = self._pending, self.descriptor()
         while len(pending) < size:
             pending += self._read_fd(fd) if fd is not None else self._read_serial(size)
             if len(pending) < size and self.isPacketTimeout():
@@ -155,6 +233,7 @@ class WireTimedPortMixin:
         if self._pending is None:
             self._pending = bytearray()
         self._pending[:0] = data
+        self.set_min_read(0)  # the SDK's reads wait for any byte
 
     def _read_fd(self, fd: int) -> bytes:
         """What has arrived on ``fd``, waiting for it until the packet deadline."""
@@ -167,15 +246,7 @@ class WireTimedPortMixin:
         remaining_ms = self.packet_timeout - (time.monotonic() * 1000.0 - self.packet_start_time)
         if remaining_ms <= 0 or not select.select([fd], [], [], min(remaining_ms, 1.0) / 1000)[0]:
             return b""
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            return b""
-        if not data:
-            raise serial.SerialException(
-                f"{self.ser.port}: readable but returned no data (device disconnected?)"
-            )
-        return data
+        return self._read_ready(fd)
 
     def _read_serial(self, length: int) -> bytes:
         """Through pyserial (ports without a POSIX descriptor)."""

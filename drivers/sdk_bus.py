@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable
 from typing import Any, ClassVar
 
-from robot_ik.drivers.bus import ServoBus
+from robot_ik.drivers.bus import Plan, ServoBus
 from robot_ik.drivers.errors import BusError
-from robot_ik.drivers.sync_packets import Replies
+from robot_ik.drivers.sync_packets import (
+    Replies,
+    SyncReadTemplate,
+    SyncTemplates,
+    SyncWriteTemplate,
+)
+from robot_ik.drivers.tables import Register
 from robot_ik.errors import InputError
 
 
@@ -103,6 +110,69 @@ class SdkPortBus(ServoBus):
             return out, int(self.sdk.COMM_SUCCESS)
         port.unread(buf)
         return fallback()
+
+    # -- the control loop's fast path ----------------------------------------
+    def _fast_templates(self, register: Register, ids: list[int]) -> SyncTemplates:
+        """The Sync Read and (for a writable register) Sync Write of ``register`` on
+        ``ids``, values packed and unpacked with the register's own struct code."""
+        args = (self.protocol, register.address, register.size, ids)
+        code = register.wire_code
+        writer = SyncWriteTemplate(*args, code=code) if register.access == "RW" else None
+        return SyncTemplates(SyncReadTemplate(*args, code=code), writer)
+
+    def _fast_read_wanted(self, ids: list[int]) -> bool:
+        """Whether the chain is read with the template's Sync Read now."""
+        return True
+
+    def _fast_read_answered(self, ids: list[int], ok: bool) -> None:
+        """What one fast-path Sync Read told about the chain (``ok``: it answered)."""
+
+    def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:
+        """The replies of a fast-path Sync Read through the SDK's own parser, from the
+        bytes handed back to the port (:meth:`WireTimedPortMixin.unread`)."""
+        raise NotImplementedError
+
+    def _fast_sync_read(self, plan: Plan, what: str) -> dict[int, int] | None:
+        """One Sync Read through :meth:`WireTimedPortMixin.exchange`: parsed with the
+        template's ``Struct`` when the replies are a healthy chain's, else by the SDK
+        from the same bytes. The reply timer gets the first try's lateness."""
+        port, ids, margin = self._port, plan.ids, self.margin
+        if margin is None or port.descriptor() is None or not self._fast_read_wanted(ids):
+            return None
+        reader: SyncReadTemplate = plan.fast.read
+        byte_ms = 10_000.0 / self.baudrate
+        wire_ms = (len(reader.request) + reader.reply_size) * byte_ms
+        wire_ms += len(ids) * self.return_delay * 1000
+        self._stats["transactions"] += 1
+        buf = port.exchange(reader.request, reader.reply_size, wire_ms + margin * 1000)
+        parsed = reader.parse(buf)
+        if parsed is None:
+            port.unread(buf)
+            data, result = self._fallback_replies(plan)
+            self._fast_read_answered(ids, result == self.sdk.COMM_SUCCESS)
+            out = self._sync_read_values(plan, data, result, what)
+        else:
+            errors, raw = parsed
+            self._fast_read_answered(ids, True)
+            if any(errors):  # never dropped: the bus's status check names each
+                for sid, error in zip(ids, errors, strict=True):
+                    if error:
+                        self._check_status(sid, error, what)
+            out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
+        late_ms = time.monotonic() * 1000.0 - port.packet_start_time - wire_ms
+        self.reply_timer.observe(late_ms / 1000)
+        return out
+
+    def _fast_sync_write(self, plan: Plan, wire: list[int], what: str) -> bool:
+        """One Sync Write from the template: the values packed, one ``write``."""
+        writer: SyncWriteTemplate | None = plan.fast.write
+        if writer is None:
+            return False
+        packet = writer.packet(wire)
+        self._stats["transactions"] += 1
+        if self._port.writePort(packet) != len(packet):
+            raise self._fail(int(self.sdk.COMM_TX_FAIL), what)
+        return True
 
     def _result_kind(self, result: int) -> str:
         if result == self.sdk.COMM_SUCCESS:

@@ -96,6 +96,37 @@ class Register:
                 value = -value | (1 << self.sign_bit)
         return value.to_bytes(self.size, "little")
 
+    @property
+    def wire_code(self) -> str:
+        """The :mod:`struct` code of the register's little-endian bytes: signed for
+        two's complement, else unsigned (sign-magnitude is fixed up by
+        :meth:`from_wire`)."""
+        code = {1: "B", 2: "H", 4: "I"}[self.size]
+        return code.lower() if self.encoding == "twos" else code
+
+    def to_wire(self, values: list[int]) -> list[int]:
+        """``values`` as :attr:`wire_code` packs them: the whole list checked at once.
+
+        Raises:
+            InputError: a value not an int or outside :attr:`value_range` (named as
+                :meth:`encode` names it).
+        """
+        lo, hi = self._range
+        if not all(type(v) is int for v in values) or min(values) < lo or max(values) > hi:
+            for v in values:
+                self.encode(v)  # raises for the first bad value
+        if self.encoding != "sign_magnitude" or min(values) >= 0:
+            return values
+        sign = 1 << self.sign_bit
+        return [v if v >= 0 else -v | sign for v in values]
+
+    def from_wire(self, raw: list[int] | tuple[int, ...]) -> list[int]:
+        """Values of a list unpacked with :attr:`wire_code` (the inverse of :meth:`to_wire`)."""
+        if self.encoding != "sign_magnitude":
+            return list(raw)
+        sign = 1 << self.sign_bit
+        return [-(v & (sign - 1)) if v & sign else v for v in raw]
+
     def decode(self, data: bytes | bytearray | list[int]) -> int:
         """Value of the little-endian bytes ``data`` (exactly :attr:`size` of them)."""
         if len(data) != self.size:
