@@ -90,6 +90,11 @@ class Plan:
     label: str
     fast: Any = None
 
+    @property
+    def read_what(self) -> str:
+        """The sync read of this pair, for messages."""
+        return f"sync read {self.label}"
+
 
 class _Failure(Exception):
     """Internal: one failed try, classified."""
@@ -495,17 +500,17 @@ class ServoBus(ABC):
             ServoHardwareError: a servo flags a hardware error.
         """
         plan = self.plan(register, ids)
-        reg, id_list = plan.register, plan.ids
-        what = f"sync read {plan.label}"
         first: BaseException | None = None
         if plan.fast is not None and self._open and not self._needs_reopen:
             try:
-                out = self._fast_sync_read(plan, what)
+                out = self._fast_sync_read(plan)
             except (_Failure, OSError, termios.error) as exc:
                 first = exc  # the first try: _transact counts it and retries
             else:
                 if out is not None:
                     return out
+        reg, id_list = plan.register, plan.ids
+        what = plan.read_what
 
         def go() -> dict[int, int]:
             self._arm_timeout(4 + len(id_list), len(id_list))
@@ -531,13 +536,13 @@ class ServoBus(ABC):
         decode = plan.register.decode
         return {sid: decode(data[sid][0]) for sid in plan.ids}
 
-    def _fast_sync_read(self, plan: Plan, what: str) -> dict[int, int] | None:
+    def _fast_sync_read(self, plan: Plan) -> dict[int, int] | None:
         """One try of the sync read of ``plan`` on a subclass's fast path, counted as a
         transaction; None: no fast path now (no try made). Failures raise as a
         primitive's do."""
         return None
 
-    def _fast_sync_write(self, plan: Plan, wire: list[int], what: str) -> bool:
+    def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
         """One try of a sync write of ``wire`` (:meth:`Register.to_wire` values, in
         ``plan.ids`` order) on a subclass's fast path, counted as a transaction;
         False: no fast path now (no try made)."""
@@ -618,15 +623,14 @@ class ServoBus(ABC):
     def _sync_write(self, plan: Plan, values: list[int], wire: list[int]) -> None:
         """One sync write of ``values`` in ``plan.ids`` order (``wire``: as
         :meth:`Register.to_wire` gave them, checked), retried."""
-        what = f"sync write {plan.label}"
         first: BaseException | None = None
         if plan.fast is not None and self._open and not self._needs_reopen:
             try:
-                if self._fast_sync_write(plan, wire, what):
+                if self._fast_sync_write(plan, wire):
                     return
             except (_Failure, OSError, termios.error) as exc:
                 first = exc  # the first try: _transact counts it and retries
-        reg = plan.register
+        reg, what = plan.register, f"sync write {plan.label}"
         encoded = {sid: reg.encode(v) for sid, v in zip(plan.ids, values, strict=True)}
 
         def go_sync() -> None:

@@ -114,7 +114,9 @@ class WireTimedPortMixin:
         termios.tcsetattr(fd, termios.TCSANOW, attrs)
         self._min_read = count
 
-    def exchange(self, request: bytes, reply_size: int, timeout_ms: float) -> bytearray | None:
+    def exchange(
+        self, request: bytes, reply_size: int, timeout_ms: float
+    ) -> bytes | bytearray | None:
         """Send ``request`` and collect up to ``reply_size`` bytes until ``timeout_ms``
         [ms] after it was sent, on the descriptor itself: unread input dropped
         (``tcflush``), one ``write``, then ``select`` (with ``VMIN`` at the reply
@@ -137,19 +139,27 @@ class WireTimedPortMixin:
         if self._pending:
             self._pending.clear()
         termios.tcflush(fd, termios.TCIFLUSH)
-        self.set_min_read(reply_size)
+        if self._min_read != min(255, reply_size):
+            self.set_min_read(reply_size)
         start = time.monotonic()
         self.packet_start_time, self.packet_timeout = start * 1000.0, timeout_ms
         if self._write_fd(fd, request) != len(request):
-            return bytearray()  # a request cut short gets no reply
-        deadline, buf = start + timeout_ms / 1000.0, bytearray()
-        while len(buf) < reply_size:
+            return b""  # a request cut short gets no reply
+        if not select.select((fd,), (), (), timeout_ms / 1000.0)[0]:
+            return b""
+        data = self._read_ready(fd)
+        if len(data) >= reply_size:  # the good path: one wake-up, one read
+            return data
+        return self._read_rest(fd, bytearray(data), reply_size, start + timeout_ms / 1000.0)
+
+    def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
+        """``buf`` completed to ``size`` bytes from ``fd`` until ``deadline`` [monotonic s]."""
+        while len(buf) < size:
+            self.set_min_read(size - len(buf))  # where select did not wait for them all
             left = deadline - time.monotonic()
-            if left <= 0 or not select.select([fd], [], [], left)[0]:
+            if left <= 0 or not select.select((fd,), (), (), left)[0]:
                 break
             buf += self._read_ready(fd)
-            if len(buf) < reply_size:  # where select did not wait for all of them
-                self.set_min_read(reply_size - len(buf))
         return buf
 
     def _read_ready(self, fd: int) -> bytes:
@@ -165,10 +175,10 @@ class WireTimedPortMixin:
         return data
 
     def descriptor(self) -> int | None:
-        """The descriptor pyserial opened (None: not open, or not a POSIX port)."""
-        ser = self.ser
-        fd = getattr(ser, "fd", None)
-        return fd if type(fd) is int and ser.is_open else None
+        """The descriptor pyserial opened (None: not open, or not a POSIX port; pyserial
+        sets ``fd`` to None when it closes the port)."""
+        fd = getattr(self.ser, "fd", None)
+        return fd if type(fd) is int else None
 
     def writePort(self, packet: Any) -> int:
         fd = self.descriptor()
@@ -179,11 +189,13 @@ class WireTimedPortMixin:
     @staticmethod
     def _write_fd(fd: int, packet: bytes) -> int:
         """Write ``packet`` on ``fd``: the bytes written (fewer if the port stays full)."""
-        data = memoryview(packet)
         try:
-            done = os.write(fd, data)  # all of it, unless the output buffer is full
+            done = os.write(fd, packet)  # all of it, unless the output buffer is full
         except BlockingIOError:
             done = 0
+        if done == len(packet):
+            return done
+        data = memoryview(packet)
         while done < len(data):  # a full output buffer takes the rest in later writes
             try:
                 done += os.write(fd, data[done:])

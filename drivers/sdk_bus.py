@@ -132,7 +132,7 @@ class SdkPortBus(ServoBus):
         bytes handed back to the port (:meth:`WireTimedPortMixin.unread`)."""
         raise NotImplementedError
 
-    def _fast_sync_read(self, plan: Plan, what: str) -> dict[int, int] | None:
+    def _fast_sync_read(self, plan: Plan) -> dict[int, int] | None:
         """One Sync Read through :meth:`WireTimedPortMixin.exchange`: parsed with the
         template's ``Struct`` when the replies are a healthy chain's, else by the SDK
         from the same bytes. The reply timer gets the first try's lateness."""
@@ -150,20 +150,20 @@ class SdkPortBus(ServoBus):
             port.unread(buf)
             data, result = self._fallback_replies(plan)
             self._fast_read_answered(ids, result == self.sdk.COMM_SUCCESS)
-            out = self._sync_read_values(plan, data, result, what)
+            out = self._sync_read_values(plan, data, result, plan.read_what)
         else:
             errors, raw = parsed
             self._fast_read_answered(ids, True)
             if any(errors):  # never dropped: the bus's status check names each
                 for sid, error in zip(ids, errors, strict=True):
                     if error:
-                        self._check_status(sid, error, what)
+                        self._check_status(sid, error, plan.read_what)
             out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
         late_ms = time.monotonic() * 1000.0 - port.packet_start_time - wire_ms
         self.reply_timer.observe(late_ms / 1000)
         return out
 
-    def _fast_sync_write(self, plan: Plan, wire: list[int], what: str) -> bool:
+    def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
         """One Sync Write from the template: the values packed, one ``write``."""
         writer: SyncWriteTemplate | None = plan.fast.write
         if writer is None:
@@ -171,7 +171,7 @@ class SdkPortBus(ServoBus):
         packet = writer.packet(wire)
         self._stats["transactions"] += 1
         if self._port.writePort(packet) != len(packet):
-            raise self._fail(int(self.sdk.COMM_TX_FAIL), what)
+            raise self._fail(int(self.sdk.COMM_TX_FAIL), f"sync write {plan.label}")
         return True
 
     def _result_kind(self, result: int) -> str:

@@ -11,12 +11,20 @@ from __future__ import annotations
 from typing import Any
 
 import dynamixel_sdk as dxl
+import pytest
 import scservo_sdk as scs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robot_ik.drivers.sim import dxl_codec, sts_codec
-from robot_ik.drivers.sync_packets import DynamixelPackets, FeetechPackets
+from robot_ik.drivers.sync_packets import (
+    DynamixelPackets,
+    FeetechPackets,
+    SyncReadTemplate,
+    SyncWriteTemplate,
+)
+from robot_ik.drivers.tables import Register, model_by_name
+from robot_ik.errors import InputError
 
 SETTINGS = settings(max_examples=200, deadline=None)
 
@@ -183,3 +191,52 @@ def test_feetech_replies_parse_as_the_sdk_parses_them(size: int, draw: Any) -> N
             got, result, error = sdk.readRx(port, i, size)
             assert result == scs.COMM_SUCCESS
             assert (bytes(got), error) == ours[i]
+
+
+def _int_registers() -> list[tuple[str, Register]]:
+    """(protocol, register) of every register of the STS3215 and the XL330-M288."""
+    return [
+        (m.protocol, reg)
+        for m in (model_by_name("STS3215"), model_by_name("XL330-M288"))
+        for reg in m.registers.values()
+    ]
+
+
+@SETTINGS
+@given(pair=st.sampled_from(_int_registers()), draw=st.data())
+def test_int_templates_are_the_register_codec_on_the_wire(
+    pair: tuple[str, Register], draw: Any
+) -> None:
+    """The fast path packs and unpacks values with ``Register.to_wire`` / ``from_wire``
+    and the register's struct code; the bytes equal the per-value ``encode`` path,
+    and a reply parses back to the values ``decode`` gives."""
+    protocol, reg = pair
+    lo, hi = reg.value_range
+    ids = draw.draw(st.lists(st.integers(0, 252), min_size=1, max_size=8, unique=True))
+    values = [draw.draw(st.integers(lo, hi)) for _ in ids]
+    args = (protocol, reg.address, reg.size, ids)
+    packets = FeetechPackets() if protocol == "feetech" else DynamixelPackets()
+    by_bytes = packets.sync_write(
+        reg.address, reg.size, {i: reg.encode(v) for i, v in zip(ids, values, strict=True)}
+    )
+    ours = SyncWriteTemplate(*args, code=reg.wire_code).packet(reg.to_wire(values))
+    assert ours == by_bytes
+    if protocol == "feetech":
+        reply = b"".join(
+            sts_codec.encode_status(i, 0, reg.encode(v)) for i, v in zip(ids, values, strict=True)
+        )
+    else:
+        reply = dxl_codec.encode_fast_sync_status(
+            [(0, i, reg.encode(v)) for i, v in zip(ids, values, strict=True)]
+        )
+    parsed = SyncReadTemplate(*args, code=reg.wire_code).parse(reply)
+    assert parsed is not None
+    assert reg.from_wire(parsed[1]) == values == [reg.decode(reg.encode(v)) for v in values]
+
+
+def test_to_wire_names_the_bad_value_as_encode_does() -> None:
+    reg = model_by_name("STS3215").register("Goal_Position")
+    with pytest.raises(InputError, match=r"value 40000 for register Goal_Position outside"):
+        reg.to_wire([100, 40000])
+    with pytest.raises(InputError, match=r"value 1.5 for register Goal_Position"):
+        reg.to_wire([100, 1.5])  # type: ignore[list-item]

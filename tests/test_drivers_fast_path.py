@@ -1,0 +1,253 @@
+"""The control loop's fast path (one exchange on the port's descriptor) on bad replies.
+
+The servo side of a pty is played here, byte for byte, by :class:`ScriptedChain`: a
+thread that decodes each request with the emulator's own codecs and answers every
+request that awaits a reply with the next scripted bytes (a clean chain's replies,
+noise, a cut-off reply, silence, or the port vanishing). The bus and the vendor SDKs
+run unmodified; the fast path's first try and the SDK's retries meet the same bytes.
+Waiting is on the chain's events with generous timeouts, never on sleeps.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import select
+import termios
+import threading
+import tty
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from robot_ik.drivers.bus import ServoBus
+from robot_ik.drivers.dynamixel import DynamixelBus
+from robot_ik.drivers.errors import (
+    BusCorruptPacket,
+    BusDisconnected,
+    BusTimeout,
+    ServoHardwareError,
+)
+from robot_ik.drivers.feetech import FeetechBus
+from robot_ik.drivers.sim import dxl_codec, sts_codec
+from robot_ik.drivers.tables import model_by_name
+
+IDS = [1, 2, 3, 4, 5, 6]
+VALUES = {1: 100, 2: -5, 3: 2048, 4: 4095, 5: 0, 6: -300}
+MODEL = {"feetech": "STS3215", "dynamixel": "XL430-W250"}
+#: Scripted answer that closes the servo side of the pty (the adapter vanishes).
+VANISH = object()
+# A generous fixed margin: the machine is shared; timing is the benchmark's business.
+KW = {"timeout_margin": 0.05, "retries": 2}
+
+
+def clean_reply(
+    protocol: str, values: dict[int, int], errors: dict[int, int] | None = None
+) -> bytes:
+    """What a healthy chain answers to a Sync Read (Dynamixel: Fast Sync Read) of
+    ``Present_Position`` of ``values``'s ids."""
+    reg = model_by_name(MODEL[protocol]).register("Present_Position")
+    errors = errors or {}
+    if protocol == "feetech":
+        return b"".join(
+            sts_codec.encode_status(sid, errors.get(sid, 0), reg.encode(v))
+            for sid, v in values.items()
+        )
+    items = [(errors.get(sid, 0), sid, reg.encode(v)) for sid, v in values.items()]
+    return dxl_codec.encode_fast_sync_status(items)
+
+
+def status(protocol: str, sid: int, data: bytes) -> bytes:
+    """One servo's status packet (the reply to a READ)."""
+    if protocol == "feetech":
+        return sts_codec.encode_status(sid, 0, data)
+    return dxl_codec.encode_status(sid, 0, data)
+
+
+class ScriptedChain:
+    """The servo side of a pty, answering requests from a script.
+
+    Requests without a reply (Sync Write) are recorded only; every other request
+    takes the next scripted answer: bytes to write, None (silence) or
+    :data:`VANISH` (the pty's master side is closed). A request past the end of
+    the script is left unanswered.
+    """
+
+    def __init__(self, protocol: str, script: list[object]) -> None:
+        self.protocol, self.script = protocol, list(script)
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        self.path = os.ttyname(slave)
+        self._slave: int | None = slave  # held until the bus has opened the path
+        self.requests: list[int] = []  # instruction of each request
+        self.answered = threading.Semaphore(0)  # one release per scripted answer
+        self._stop = threading.Event()
+        self._decoder = sts_codec.Decoder() if protocol == "feetech" else dxl_codec.Decoder()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def release_slave(self) -> None:
+        """Close the test's own handle of the slave side (the bus holds it now)."""
+        if self._slave is not None:
+            os.close(self._slave)
+            self._slave = None
+
+    def _serve(self) -> None:
+        while not self._stop.is_set() and self.master >= 0:
+            if not select.select([self.master], [], [], 0.05)[0]:
+                continue
+            try:
+                data = os.read(self.master, 4096)
+            except OSError:
+                return
+            for pkt in self._decoder.feed(data):
+                self.requests.append(pkt.instruction)
+                if pkt.instruction == 0x83 or not self.script:  # Sync Write: no reply
+                    continue
+                self._answer(self.script.pop(0))
+
+    def _answer(self, answer: object) -> None:
+        if answer is VANISH:
+            os.close(self.master)
+            self.master = -1
+        elif isinstance(answer, bytes):
+            os.write(self.master, answer)
+        self.answered.release()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self.release_slave()
+        if self.master >= 0:
+            os.close(self.master)
+            self.master = -1
+
+
+BUSES: dict[str, type[ServoBus]] = {"feetech": FeetechBus, "dynamixel": DynamixelBus}
+Run = Callable[[list[object]], tuple[ServoBus, ScriptedChain]]
+
+
+@pytest.fixture(params=["feetech", "dynamixel"])
+def protocol(request: pytest.FixtureRequest) -> str:
+    return str(request.param)
+
+
+def open_bus(protocol: str, chain: ScriptedChain) -> ServoBus:
+    kwargs = {"fast_sync_read": True} if protocol == "dynamixel" else {}
+    bus = BUSES[protocol](chain.path, **kwargs, **KW).open()
+    chain.release_slave()
+    return bus
+
+
+@pytest.fixture
+def run(protocol: str) -> Iterator[Run]:
+    """``run(script)``: a bus on a :class:`ScriptedChain` playing ``script``; both are
+    closed after the test."""
+    opened: list[tuple[ServoBus, ScriptedChain]] = []
+
+    def start(script: list[object]) -> tuple[ServoBus, ScriptedChain]:
+        chain = ScriptedChain(protocol, script)
+        try:
+            bus = open_bus(protocol, chain)
+        except BaseException:
+            chain.close()
+            raise
+        opened.append((bus, chain))
+        return bus, chain
+
+    try:
+        yield start
+    finally:
+        for bus, chain in opened:
+            bus.close()
+            chain.close()
+
+
+def test_a_clean_chain_is_read_on_the_fast_path(protocol: str, run: Run) -> None:
+    bus, _ = run([clean_reply(protocol, VALUES)] * 2)
+    assert bus.sync_read_positions(IDS) == VALUES  # negative values too (sign-magnitude)
+    assert bus.sync_read_positions(IDS) == VALUES
+    assert bus.stats.transactions == 2 and bus.stats.retries == 0
+    assert bus.reply_timer.samples == 2  # each first-try reply is a sample
+
+
+def test_noise_is_retried_and_the_next_clean_reply_taken(protocol: str, run: Run) -> None:
+    reply = clean_reply(protocol, VALUES)
+    noise = bytes(random.Random(7).randrange(256) for _ in reply)
+    bus, _ = run([noise, reply])
+    assert bus.sync_read_positions(IDS) == VALUES
+    assert bus.stats.retries == 1
+    assert bus.stats.timeouts + bus.stats.corrupt == 1
+    assert bus.reply_timer.samples == 0  # Karn's rule: a retried read gives no sample
+
+
+def test_a_bad_checksum_every_time_raises_corrupt_packet(protocol: str, run: Run) -> None:
+    reply = bytearray(clean_reply(protocol, VALUES))
+    reply[-1] ^= 0xFF  # the last servo's checksum (Dynamixel: the packet CRC)
+    bus, _ = run([bytes(reply)] * 3)
+    with pytest.raises(BusCorruptPacket, match=r"sync read 'Present_Position'.*after 3 tries"):
+        bus.sync_read_positions(IDS)
+    assert bus.stats.corrupt == 3
+
+
+def test_a_cut_off_reply_is_retried(protocol: str, run: Run) -> None:
+    reply = clean_reply(protocol, VALUES)
+    bus, _ = run([reply[:-3], reply])
+    assert bus.sync_read_positions(IDS) == VALUES
+    assert bus.stats.retries == 1
+    assert bus.stats.timeouts + bus.stats.corrupt == 1
+
+
+def test_silence_every_time_raises_timeout(protocol: str, run: Run) -> None:
+    bus, chain = run([None] * 3)
+    with pytest.raises(BusTimeout, match=r"sync read 'Present_Position'.*after 3 tries"):
+        bus.sync_read_positions(IDS)
+    assert bus.stats.timeouts == 3
+    assert len(chain.requests) == 3
+
+
+def test_bytes_after_a_clean_reply_go_to_the_sdks_parser(protocol: str, run: Run) -> None:
+    """A reply longer than a healthy chain's is not parsed on the fast path; the SDK's
+    parser reads the clean packets in front of the extra bytes."""
+    bus, _ = run([clean_reply(protocol, VALUES) + b"\x00\x01"])
+    assert bus.sync_read_positions(IDS) == VALUES
+    assert bus.stats.retries == 0
+
+
+@pytest.mark.parametrize("protocol", ["feetech"])
+def test_a_status_error_on_the_fast_path_is_never_dropped(protocol: str, run: Run) -> None:
+    """Feetech: error bits in one servo's reply raise ServoHardwareError for that servo
+    (Dynamixel's alert bit makes the bus read Hardware_Error_Status, see test_drivers_bus)."""
+    bus, _ = run([clean_reply(protocol, VALUES, {4: 0x20})])
+    with pytest.raises(ServoHardwareError, match=r"servo 4 reports hardware error 0x20"):
+        bus.sync_read_positions(IDS)
+
+
+def test_the_port_vanishing_during_the_wait_is_a_disconnect(protocol: str, run: Run) -> None:
+    bus, chain = run([VANISH])
+    with pytest.raises(BusDisconnected, match="after 3 tries"):
+        bus.sync_read_positions(IDS)
+    assert chain.requests == [0x82 if protocol == "feetech" else 0x8A]  # the fast path's
+    with pytest.raises(BusDisconnected):  # and the sync write, on the fast path too
+        bus.sync_write_positions({1: 2048, 2: 2048})
+
+
+def test_a_sync_write_is_one_packet_on_the_wire(protocol: str, run: Run) -> None:
+    bus, chain = run([clean_reply(protocol, VALUES)])
+    bus.sync_write_positions({1: 1000, 2: 3000})
+    assert bus.sync_read_positions(IDS) == VALUES
+    assert chain.answered.acquire(timeout=10)
+    assert chain.requests[0] == 0x83  # the Sync Write went first, with no reply awaited
+    assert bus.stats.transactions == 2
+
+
+def test_sdk_transactions_after_the_fast_path_read_with_vmin_zero(protocol: str, run: Run) -> None:
+    """The fast path waits with VMIN at the reply size; the SDK's own reads (here a
+    READ of one register) get the port back as pyserial set it, VMIN 0."""
+    reg = model_by_name(MODEL[protocol]).register("Present_Position")
+    bus, _ = run([clean_reply(protocol, VALUES), status(protocol, 2, reg.encode(-5))])
+    assert bus.sync_read_positions(IDS) == VALUES
+    fd = bus._port.descriptor()  # type: ignore[attr-defined]
+    assert termios.tcgetattr(fd)[6][termios.VMIN] == len(clean_reply(protocol, VALUES))
+    assert bus.read_one("Present_Position", 2) == -5
+    assert termios.tcgetattr(fd)[6][termios.VMIN] == 0
