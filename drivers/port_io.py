@@ -57,6 +57,10 @@ class WireTimedPortMixin:
     #: How long before the replies' wire time is over :meth:`read_reply` wakes [ms]
     #: (a sleep can overrun by the kernel's timer slack, 50 us by default).
     wake_early_ms: float = 0.2
+    #: When the packets this port wrote have left the wire [monotonic s].
+    wire_free: float = 0.0
+    #: When the last byte of the replies awaited by :meth:`exchange` is due [monotonic s].
+    reply_due: float = 0.0
     _pending: bytearray | None = None  # bytes read from the port, not yet asked for
     _min_read: int = 0  # the port's VMIN now (pyserial opens it with 0)
     ser: Any
@@ -115,14 +119,21 @@ class WireTimedPortMixin:
         self._min_read = count
 
     def exchange(
-        self, request: bytes, reply_size: int, timeout_ms: float
+        self, request: bytes, reply_size: int, *, reply_ms: float, margin_ms: float
     ) -> bytes | bytearray | None:
-        """Send ``request`` and collect up to ``reply_size`` bytes until ``timeout_ms``
-        [ms] after it was sent, on the descriptor itself: unread input dropped
-        (``tcflush``), one ``write``, then ``select`` (with ``VMIN`` at the reply
-        size, see :meth:`set_min_read`) and ``read`` until the bytes are in or the
-        deadline passes. The deadline is also the SDK's packet timeout, for the
-        SDK's parser if the bytes go back to it (:meth:`unread`).
+        """Send ``request`` and collect up to ``reply_size`` bytes, on the descriptor
+        itself: unread input dropped (``tcflush``), one ``write``, then ``select``
+        (with ``VMIN`` at the reply size, see :meth:`set_min_read`) and ``read``
+        until the bytes are in or the deadline passes.
+
+        The wire is half duplex: the request goes out when the packets written before
+        it have left (:attr:`wire_free`), the replies take ``reply_ms`` [ms] after it
+        (return delays and their bytes); :attr:`reply_due` is when the last byte is
+        due and the deadline is ``margin_ms`` [ms] later (also the SDK's packet
+        timeout, for the SDK's parser if the bytes go back to it, :meth:`unread`).
+        The wait is on the descriptor, not a timer: it ends when the last byte is in
+        (a sleep through the replies' wire time overran by 100-150 us on a loaded
+        host, and cost as much CPU as the wake-ups it saved).
 
         Returns:
             The bytes that came (fewer at a timeout or when the request could not
@@ -142,15 +153,21 @@ class WireTimedPortMixin:
         if self._min_read != min(255, reply_size):
             self.set_min_read(reply_size)
         start = time.monotonic()
-        self.packet_start_time, self.packet_timeout = start * 1000.0, timeout_ms
-        if self._write_fd(fd, request) != len(request):
+        sent = self._write_fd(fd, request)
+        byte_s = self.tx_time_per_byte / 1000.0
+        self.wire_free = max(start, self.wire_free) + len(request) * byte_s
+        due = self.reply_due = self.wire_free + reply_ms / 1000.0
+        self.packet_start_time, self.packet_timeout = start * 1000.0, (due - start) * 1000.0
+        self.packet_timeout += margin_ms
+        if sent != len(request):
             return b""  # a request cut short gets no reply
-        if not select.select((fd,), (), (), timeout_ms / 1000.0)[0]:
+        deadline = due + margin_ms / 1000.0
+        if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
             return b""
         data = self._read_ready(fd)
         if len(data) >= reply_size:  # the good path: one wake-up, one read
             return data
-        return self._read_rest(fd, bytearray(data), reply_size, start + timeout_ms / 1000.0)
+        return self._read_rest(fd, bytearray(data), reply_size, deadline)
 
     def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
         """``buf`` completed to ``size`` bytes from ``fd`` until ``deadline`` [monotonic s]."""
@@ -181,6 +198,8 @@ class WireTimedPortMixin:
         return fd if type(fd) is int else None
 
     def writePort(self, packet: Any) -> int:
+        now = time.monotonic()
+        self.wire_free = max(now, self.wire_free) + len(packet) * self.tx_time_per_byte / 1000.0
         fd = self.descriptor()
         if fd is None:
             return int(self.ser.write(packet))

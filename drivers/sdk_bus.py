@@ -140,11 +140,14 @@ class SdkPortBus(ServoBus):
         if margin is None or port.descriptor() is None or not self._fast_read_wanted(ids):
             return None
         reader: SyncReadTemplate = plan.fast.read
-        byte_ms = 10_000.0 / self.baudrate
-        wire_ms = (len(reader.request) + reader.reply_size) * byte_ms
-        wire_ms += len(ids) * self.return_delay * 1000
+        reply_ms = reader.reply_size * 10_000.0 / self.baudrate + len(ids) * self.return_delay * 1e3
         self._stats["transactions"] += 1
-        buf = port.exchange(reader.request, reader.reply_size, wire_ms + margin * 1000)
+        buf = port.exchange(
+            reader.request,
+            reader.reply_size,
+            reply_ms=reply_ms,
+            margin_ms=margin * 1000,
+        )
         parsed = reader.parse(buf)
         if parsed is None:
             port.unread(buf)
@@ -159,8 +162,7 @@ class SdkPortBus(ServoBus):
                     if error:
                         self._check_status(sid, error, plan.read_what)
             out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
-        late_ms = time.monotonic() * 1000.0 - port.packet_start_time - wire_ms
-        self.reply_timer.observe(late_ms / 1000)
+        self.reply_timer.observe(time.monotonic() - port.reply_due)
         return out
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
