@@ -26,7 +26,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
 
 from robot_ik.drivers.servo_map import ServoMap
 from robot_ik.errors import ConfigError, InputError, UnknownNameError
@@ -157,6 +160,10 @@ class ServoCalibration:
             out[by_id[sid].joint] = by_id[sid].rad_from_ticks(t)
         return out
 
+    def tick_scale(self) -> TickScale:
+        """The conversions of every joint at once, in calibration order."""
+        return TickScale(self)
+
     def restricted_to(self, limits: Mapping[str, tuple[float, float]]) -> ServoCalibration:
         """The calibration with each range narrowed to joint ``limits`` [rad] (e.g. the MJCF's).
 
@@ -200,3 +207,53 @@ class ServoCalibration:
                 for s in servo_map.servos
             ),
         )
+
+
+@dataclass(frozen=True)
+class TickScale:
+    """:meth:`JointCalibration.ticks_from_rad` and :meth:`~JointCalibration.rad_from_ticks`
+    of all joints of a calibration at once (arrays in calibration order, made once):
+    the same floating-point operations in the same order, so the same ticks and
+    radians, and the same refusal.
+
+    Args:
+        calibration: the robot's calibration.
+    """
+
+    calibration: ServoCalibration
+    _zero: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _direction: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _rad_per_tick: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _lo: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _hi: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        joints = self.calibration.joints
+        for name, values in (
+            ("_zero", [j.zero_ticks for j in joints]),
+            ("_direction", [j.direction for j in joints]),
+            ("_rad_per_tick", [j.rad_per_tick for j in joints]),
+            ("_lo", [j.range_min for j in joints]),
+            ("_hi", [j.range_max for j in joints]),
+        ):
+            object.__setattr__(self, name, np.array(values, dtype=float))
+
+    def to_ticks(self, q: NDArray[np.float64]) -> list[int]:
+        """Ticks of joint angles ``q`` [rad] (one per joint, calibration order), rounded
+        half to even as ``round``.
+
+        Raises:
+            CommandOutOfRange: for the first joint whose angle (or NaN) is outside its
+                calibrated range; then no tick is returned.
+        """
+        with np.errstate(invalid="ignore"):
+            ticks = np.rint(self._zero + self._direction * q / self._rad_per_tick)
+            ok = (ticks >= self._lo) & (ticks <= self._hi)  # False for NaN
+        if not ok.all():
+            bad = int(np.argmin(ok))
+            self.calibration.joints[bad].ticks_from_rad(float(q[bad]))  # raises
+        return [int(t) for t in ticks]
+
+    def to_rad(self, ticks: list[int]) -> NDArray[np.float64]:
+        """Joint angles [rad] of ``ticks`` (one per joint, calibration order)."""
+        return (np.array(ticks, dtype=float) - self._zero) * self._direction * self._rad_per_tick

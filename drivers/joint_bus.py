@@ -25,6 +25,8 @@ class JointBus:
     def __init__(self, bus: ServoBus, calibration: ServoCalibration) -> None:
         self.bus = bus
         self.calibration = calibration
+        self._scale = calibration.tick_scale()
+        self._ids = calibration.ids
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -45,8 +47,8 @@ class JointBus:
 
     def read_positions(self) -> np.ndarray:
         """Present joint angles [rad] in :attr:`joint_names` order."""
-        q = self.read()
-        return np.array([q[name] for name in self.joint_names], dtype=float)
+        ticks = self.bus.sync_read_positions(self._ids)
+        return self._scale.to_rad([ticks[sid] for sid in self._ids])
 
     def write_goals(self, q: np.ndarray) -> None:
         """Goal angles [rad] in :attr:`joint_names` order (one sync write).
@@ -61,7 +63,8 @@ class JointBus:
                 f"write_goals needs {len(self.joint_names)} values "
                 f"({', '.join(self.joint_names)}), got {values.size}"
             )
-        self.command(dict(zip(self.joint_names, values.tolist(), strict=True)))
+        ticks = self._scale.to_ticks(values)  # every joint checked before anything is sent
+        self.bus.sync_write_positions(dict(zip(self._ids, ticks, strict=True)))
 
     def set_torque(self, enabled: bool) -> None:
         """Enable or disable the torque of every calibrated servo."""

@@ -299,3 +299,31 @@ def test_lerobot_drive_mode_1_on_dynamixel_means_the_same_joint_angle(tmp_path: 
             bus.set_torque(ids, False)
     assert shafts[0] == pytest.approx(shafts[1], abs=1)
     assert shafts[0] == pytest.approx(2048 + 0.3 * 4096 / (2 * math.pi), abs=1)
+
+
+@FAST
+@given(
+    st.lists(joint_cals, min_size=1, max_size=8),
+    st.data(),
+)
+def test_tick_scale_is_the_joints_own_conversion(joints: list[JointCalibration], data) -> None:
+    """The vectorised conversions (JointBus's hot path) give the scalar ones' ticks and
+    radians, and refuse what they refuse, naming the same joint."""
+    joints = [replace(j, joint=f"j{k}", id=k + 1) for k, j in enumerate(joints)]
+    cal = ServoCalibration("r", tuple(joints))
+    scale = cal.tick_scale()
+    inside = [
+        j.rad_range[0] + data.draw(st.floats(0, 1)) * (j.rad_range[1] - j.rad_range[0])
+        for j in joints
+    ]
+    assert scale.to_ticks(np.array(inside)) == [
+        j.ticks_from_rad(q) for j, q in zip(joints, inside, strict=True)
+    ]
+    ticks = [data.draw(st.integers(j.range_min, j.range_max)) for j in joints]
+    want = [j.rad_from_ticks(t) for j, t in zip(joints, ticks, strict=True)]
+    assert scale.to_rad(ticks).tolist() == want  # bit for bit
+    bad = data.draw(st.integers(0, len(joints) - 1))
+    wrong = list(inside)
+    wrong[bad] = data.draw(st.sampled_from([math.nan, math.inf, joints[bad].rad_range[1] + 1.0]))
+    with pytest.raises(CommandOutOfRange, match=rf"joint 'j{bad}'"):
+        scale.to_ticks(np.array(wrong))
