@@ -8,8 +8,18 @@ reply at 10 bits a byte. Reported per protocol:
 * loop rate [Hz], p50 / p99 loop time [ms], and the ratio to the wire limit
   (the bytes of one loop x 10 / baud);
 * CPU use of the client process during the loop (its own user + system time
-  from ``getrusage``, over wall time, and per loop; the emulator is another
-  process and is not counted), for this bus, the plain SDKs and rustypot alike;
+  from ``getrusage``, over wall time, and per loop, and its context switches per
+  loop; the emulator is another process and is not counted), for this bus, the
+  plain SDKs and rustypot alike;
+* where this bus's CPU goes, per loop: the I/O floor (the same system calls with
+  the same packets, made by a bare loop on the port: write, ``tcflush``, write,
+  ``select``, read; its waits and wake-ups included), the packet code (the
+  templates' packing, checks and parsing, timed warm in a tight loop), and the
+  rest (the bus's own Python, retry and timer bookkeeping included, run with
+  caches cold after each wake-up);
+* the turnaround: the median loop time past the wire time (emulator and pty
+  latency both ways plus the client's own time between a reply's last byte and
+  the next request), for this bus and rustypot;
 * the loop time after a dropped reply, with the bus's wire-time timeout
   (target <= 5 ms) and, for comparison, a plain call with the SDK's default
   timeout;
@@ -25,8 +35,9 @@ reply at 10 bits a byte. Reported per protocol:
   fresh emulator processes (a host pause there once made the first transaction
   of a healthy bus fail).
 
-The numbers come from a shared, loaded machine (other jobs run beside it), so
-they are lower bounds of what an idle host does.
+The numbers come from a shared machine (other jobs run beside it), so they are
+lower bounds of what an idle host does; the load average is recorded before and
+after, and the ratios to rustypot in the same run are what compare.
 
 Run: ``.venv/bin/python benchmarks/bus_bench.py [--loops 2000]``; writes
 ``benchmarks/results/bus_bench.json``.
@@ -39,17 +50,24 @@ import json
 import os
 import platform
 import resource
+import select
 import statistics
+import termios
 import time
 from pathlib import Path
 from typing import Any
+
+import serial
 
 from robot_ik.drivers.bus import ServoBus
 from robot_ik.drivers.dynamixel import DynamixelBus
 from robot_ik.drivers.errors import BusError
 from robot_ik.drivers.feetech import FeetechBus
+from robot_ik.drivers.sim import sts_codec
 from robot_ik.drivers.sim.dxl_codec import encode_fast_sync_status
 from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
+from robot_ik.drivers.sync_packets import SyncReadTemplate, SyncWriteTemplate
+from robot_ik.drivers.tables import Register, model_by_name
 
 IDS = [1, 2, 3, 4, 5, 6]
 BAUD = 1_000_000
@@ -75,20 +93,23 @@ def wire_bytes(protocol: str, n: int = 6) -> dict[str, int]:
             "total": write + read + replies}  # fmt: skip
 
 
-def cpu_times() -> tuple[float, float]:
-    """User and system CPU time [s] of this (the client) process so far."""
+def cpu_times() -> tuple[float, float, int, int]:
+    """User and system CPU time [s] of this (the client) process so far, and its
+    voluntary and involuntary context switches."""
     r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime, r.ru_stime
+    return r.ru_utime, r.ru_stime, r.ru_nvcsw, r.ru_nivcsw
 
 
-def cpu_figures(start: tuple[float, float], wall: float, loops: int) -> dict[str, float]:
-    """CPU of the client since ``start``: percent of ``wall`` [s], and per loop [us]."""
-    user, system = (b - a for a, b in zip(start, cpu_times(), strict=True))
+def cpu_figures(start: tuple[float, float, int, int], wall: float, loops: int) -> dict[str, float]:
+    """CPU of the client since ``start``: percent of ``wall`` [s], per loop [us], and
+    context switches per loop."""
+    user, system, vcsw, ivcsw = (b - a for a, b in zip(start, cpu_times(), strict=True))
     return {
         "client_cpu_percent": 100 * (user + system) / wall,
         "client_cpu_us_per_loop": 1e6 * (user + system) / loops,
         "client_user_us_per_loop": 1e6 * user / loops,
         "client_sys_us_per_loop": 1e6 * system / loops,
+        "context_switches_per_loop": (vcsw + ivcsw) / loops,
     }
 
 
@@ -190,6 +211,75 @@ def rustypot_loop(protocol: str, path: str, loops: int) -> dict[str, Any] | None
             "failed_loops": failed,
             "sync_read": "plain Sync Read" if protocol == "dynamixel" else "Sync Read",
         }
+
+
+def loop_templates(protocol: str) -> tuple[Register, SyncWriteTemplate, SyncReadTemplate]:
+    """The goal register and the loop's two packet templates, as the bus makes them."""
+    model = model_by_name(SETUPS[protocol]["model"])
+    goal, present = model.register("Goal_Position"), model.register("Present_Position")
+    write = SyncWriteTemplate(protocol, goal.address, goal.size, IDS, code=goal.wire_code)
+    read = SyncReadTemplate(protocol, present.address, present.size, IDS, code=present.wire_code)
+    return goal, write, read
+
+
+def io_floor(protocol: str, path: str, loops: int) -> dict[str, Any]:
+    """The loop's system calls alone, from a bare loop on the port: the bus's packets
+    (made once), write, ``tcflush``, write, ``select`` (VMIN at the reply size) and
+    ``read``, nothing else: what any client of this I/O pattern pays."""
+    _, write, read = loop_templates(protocol)
+    packet = write.packet([2048] * len(IDS))
+    with serial.Serial(path, BAUD, timeout=0) as ser:
+        fd = ser.fd
+        attrs = termios.tcgetattr(fd)
+        attrs[6][termios.VMIN], attrs[6][termios.VTIME] = read.reply_size, 0
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+
+        def once() -> bool:
+            os.write(fd, packet)
+            termios.tcflush(fd, termios.TCIFLUSH)
+            os.write(fd, read.request)
+            got = b""
+            while len(got) < read.reply_size and select.select([fd], [], [], 0.005)[0]:
+                got += os.read(fd, 4096)
+            return len(got) == read.reply_size
+
+        failed = sum(not once() for _ in range(100))  # warm up
+        cpu0, t0 = cpu_times(), time.perf_counter()
+        failed += sum(not once() for _ in range(loops))
+        wall = time.perf_counter() - t0
+    return {"rate_hz": loops / wall, **cpu_figures(cpu0, wall, loops), "failed_loops": failed}
+
+
+def packet_code_us(protocol: str, reps: int = 20000) -> float:
+    """One loop's packet code, warm [us]: the goals checked and packed, the reply's
+    headers, checksums and values unpacked and decoded."""
+    goal, write, read = loop_templates(protocol)
+    model = model_by_name(SETUPS[protocol]["model"])
+    present = model.register("Present_Position")
+    if protocol == "feetech":
+        reply = b"".join(sts_codec.encode_status(i, 0, present.encode(2048)) for i in IDS)
+    else:
+        reply = encode_fast_sync_status([(0, i, present.encode(2048)) for i in IDS])
+    goals = [2048 + k for k in range(len(IDS))]
+    t0 = time.process_time()
+    for _ in range(reps):
+        write.packet(goal.to_wire(goals))
+        parsed = read.parse(reply)
+        assert parsed is not None
+        dict(zip(IDS, present.from_wire(parsed[1]), strict=True))
+    return 1e6 * (time.process_time() - t0) / reps
+
+
+def cpu_breakdown(out: dict[str, Any], floor: dict[str, Any], protocol: str) -> dict[str, float]:
+    """This bus's CPU per loop [us] in parts: I/O floor, packet code, the rest."""
+    total = out["client_cpu_us_per_loop"]
+    io, packets = floor["client_cpu_us_per_loop"], packet_code_us(protocol)
+    return {
+        "total": total,
+        "io_floor_syscalls_and_wakeups": io,
+        "packet_code_warm": packets,
+        "bus_python_and_cold_caches": total - io - packets,
+    }
 
 
 def fresh_starts(protocol: str, starts: int) -> dict[str, Any]:
@@ -328,12 +418,16 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
             out["sdk_default_timeout_dropped_reply_ms"] = sdk_timeout_drop(bus, sim)
         out["plain_sdk"] = raw_sdk(protocol, sim.path, sim, loops // 2)
         out["rustypot"] = rustypot_loop(protocol, sim.path, loops)
+        out["io_floor"] = io_floor(protocol, sim.path, loops)
+    out["cpu_breakdown_us_per_loop"] = cpu_breakdown(out, out["io_floor"], protocol)
+    out["turnaround_us_p50"] = 1e3 * (out["p50_ms"] - out["wire_limit_ms"])
     out["fresh_starts"] = fresh_starts(protocol, 10)
     rust = out["rustypot"]
     if rust is not None:
         out["cpu_per_loop_vs_rustypot"] = (
             out["client_cpu_us_per_loop"] / rust["client_cpu_us_per_loop"]
         )
+        out["rustypot"]["turnaround_us_p50"] = 1e3 * (rust["p50_ms"] - out["wire_limit_ms"])
     return out
 
 
@@ -342,31 +436,32 @@ def cpu_text(figures: dict[str, Any]) -> str:
     return f"{figures['client_cpu_percent']:.0f}% ({figures['client_cpu_us_per_loop']:.0f} us/loop)"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--loops", type=int, default=2000)
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "bus_bench.json"))
-    args = parser.parse_args()
-    load = os.getloadavg()
-    results: dict[str, Any] = {
-        "note": "shared, loaded machine (other jobs running); emulator wire-timed at 1 Mbaud, "
-        "return delay 0; timeout margin learned (auto), retries 2",
-        "host": {"python": platform.python_version(), "cpus": os.cpu_count(), "loadavg": load},
-        "protocols": {p: run_protocol(p, args.loops) for p in ("feetech", "dynamixel")},
-    }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
-    for p, r in results["protocols"].items():
+def one_run(loops: int) -> dict[str, Any]:
+    """Every figure of both protocols, with the host's load average before and after."""
+    before = os.getloadavg()
+    protocols = {p: run_protocol(p, loops) for p in ("feetech", "dynamixel")}
+    return {"loadavg_before": before, "loadavg_after": os.getloadavg(), "protocols": protocols}
+
+
+def report(run: dict[str, Any]) -> None:
+    """Print one run's figures."""
+    print(f"load average before {run['loadavg_before']}, after {run['loadavg_after']}")
+    for p, r in run["protocols"].items():
         d = r["dropped_reply_loop_ms"]
         sdk = r["sdk_default_timeout_dropped_reply_ms"]
         print(f"{p:>9}: {r['rate_hz']:7.0f} Hz (wire limit {r['wire_limit_hz']:.0f} Hz, "
               f"ratio {r['ratio_to_wire_limit']:.2f}), p99 {r['p99_ms']:.2f} ms, "
-              f"CPU {cpu_text(r)}, "
+              f"CPU {cpu_text(r)}, {r['context_switches_per_loop']:.1f} switches/loop, "
+              f"turnaround {r['turnaround_us_p50']:.0f} us, "
               f"margin {r['learned_timeout_margin_ms']:.2f} ms, "
               f"retries {r['retries_during_run']}, after drop {d['p50']:.2f} ms "
               f"(p90 {d['p90']:.2f}, max {d['max']:.2f}, {d['over_target']} of {d['count']} "
               f"over 5 ms), SDK default {sdk:.1f} ms, "
               f"lost {r['lost_loops_of_200_drop_1_in_5']}")  # fmt: skip
+        parts = ", ".join(f"{k} {v:.0f}" for k, v in r["cpu_breakdown_us_per_loop"].items())
+        print(
+            f"{'CPU parts':>9}: {parts} us/loop; I/O floor alone {r['io_floor']['rate_hz']:.0f} Hz"
+        )
         raw = r["plain_sdk"]
         print(f"{'plain SDK':>9}: {raw['rate_hz']:7.0f} Hz, p99 {raw['p99_ms']:.2f} ms, "
               f"CPU {cpu_text(raw)}, "
@@ -375,11 +470,32 @@ def main() -> None:
         rust = r["rustypot"]
         if rust is not None:
             print(f"{'rustypot':>9}: {rust['rate_hz']:7.0f} Hz, p99 {rust['p99_ms']:.2f} ms, "
-                  f"CPU {cpu_text(rust)}, "
-                  f"failed {rust['failed_loops']}")  # fmt: skip
+                  f"CPU {cpu_text(rust)}, {rust['context_switches_per_loop']:.1f} switches/loop, "
+                  f"turnaround {rust['turnaround_us_p50']:.0f} us, "
+                  f"failed {rust['failed_loops']}; this bus's CPU "
+                  f"{r['cpu_per_loop_vs_rustypot']:.2f}x")  # fmt: skip
         fs = r["fresh_starts"]
         print(f"{'fresh':>9}: first write max {fs['first_write_max_ms']:.1f} ms over "
               f"{fs['starts']} starts, {fs['failed']} failed")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--loops", type=int, default=2000)
+    parser.add_argument("--runs", type=int, default=2)
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "bus_bench.json"))
+    args = parser.parse_args()
+    results: dict[str, Any] = {
+        "note": "shared machine (other jobs running); emulator wire-timed at 1 Mbaud, "
+        "return delay 0; timeout margin learned (auto), retries 2; one entry per run",
+        "host": {"python": platform.python_version(), "cpus": os.cpu_count()},
+        "runs": [],
+    }
+    for _ in range(args.runs):
+        results["runs"].append(one_run(args.loops))
+        report(results["runs"][-1])
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {args.out}")
 
 
