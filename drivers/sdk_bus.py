@@ -137,7 +137,7 @@ class SdkPortBus(ServoBus):
         template's ``Struct`` when the replies are a healthy chain's, else by the SDK
         from the same bytes. The reply timer gets the first try's lateness."""
         port, ids, margin = self._port, plan.ids, self.margin
-        if margin is None or port.descriptor() is None or not self._fast_read_wanted(ids):
+        if margin is None or not self._fast_read_wanted(ids):
             return None
         reader: SyncReadTemplate = plan.fast.read
         reply_ms = reader.reply_size * 10_000.0 / self.baudrate + len(ids) * self.return_delay * 1e3
@@ -148,6 +148,9 @@ class SdkPortBus(ServoBus):
             reply_ms=reply_ms,
             margin_ms=margin * 1000,
         )
+        if buf is None:  # no POSIX descriptor: the SDK's path makes this try
+            self._stats["transactions"] -= 1
+            return None
         parsed = reader.parse(buf)
         if parsed is None:
             port.unread(buf)

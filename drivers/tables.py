@@ -112,7 +112,7 @@ class Register:
                 :meth:`encode` names it).
         """
         lo, hi = self._range
-        if not all(type(v) is int for v in values) or min(values) < lo or max(values) > hi:
+        if min(values) < lo or max(values) > hi or not set(map(type, values)) <= {int}:
             for v in values:
                 self.encode(v)  # raises for the first bad value
         if self.encoding != "sign_magnitude" or min(values) >= 0:

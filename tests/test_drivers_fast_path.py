@@ -251,3 +251,23 @@ def test_sdk_transactions_after_the_fast_path_read_with_vmin_zero(protocol: str,
     assert termios.tcgetattr(fd)[6][termios.VMIN] == len(clean_reply(protocol, VALUES))
     assert bus.read_one("Present_Position", 2) == -5
     assert termios.tcgetattr(fd)[6][termios.VMIN] == 0
+
+
+@pytest.mark.parametrize("protocol", ["feetech", "dynamixel"])
+def test_the_first_fast_path_read_of_a_fresh_wire_timed_emulator_does_not_time_out(
+    protocol: str,
+) -> None:
+    """Regression (a healthy bus's first transaction after an emulator started once
+    failed after 3 tries): the fast path's first reads wait with the reply timer's
+    conservative start margin, so a freshly started wire-timed emulator answers the
+    very first Sync Read in time."""
+    from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
+
+    servos = tuple((i, MODEL[protocol], 2048.0) for i in IDS)
+    for _ in range(3):
+        cfg = EmulatorConfig(protocol, servos, wire_timed=True, return_delay=0)
+        kwargs = {"fast_sync_read": True} if protocol == "dynamixel" else {}
+        with SimBus(cfg) as sim, BUSES[protocol](sim.path, return_delay=0.0, **kwargs) as bus:
+            assert bus.margin is not None and bus.margin >= 0.05
+            assert bus.sync_read_positions(IDS) == dict.fromkeys(IDS, 2048)
+            assert bus.stats.timeouts == 0 and bus.stats.transactions == 1
