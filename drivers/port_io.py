@@ -153,7 +153,12 @@ class WireTimedPortMixin:
         if self._min_read != min(255, reply_size):
             self.set_min_read(reply_size)
         start = time.monotonic()
-        sent = self._write_fd(fd, request)
+        try:
+            sent = os.write(fd, request)  # all of it, unless the output buffer is full
+        except BlockingIOError:
+            sent = 0
+        if sent != len(request):
+            sent += self._write_fd(fd, request[sent:])
         byte_s = self.tx_time_per_byte / 1000.0
         self.wire_free = max(start, self.wire_free) + len(request) * byte_s
         due = self.reply_due = self.wire_free + reply_ms / 1000.0
@@ -164,9 +169,14 @@ class WireTimedPortMixin:
         deadline = due + margin_ms / 1000.0
         if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
             return b""
-        data = self._read_ready(fd)
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            data = b""
         if len(data) >= reply_size:  # the good path: one wake-up, one read
             return data
+        if not data:  # readable, yet nothing there
+            data = self._read_ready(fd)  # raises if the port is gone
         return self._read_rest(fd, bytearray(data), reply_size, deadline)
 
     def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
