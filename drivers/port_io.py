@@ -213,24 +213,24 @@ class WireTimedPortMixin:
         fd = self.descriptor()
         if fd is None:
             return int(self.ser.write(packet))
-        return self._write_fd(fd, packet if isinstance(packet, bytes) else bytes(packet))
+        data = packet if isinstance(packet, bytes) else bytes(packet)
+        try:
+            done = os.write(fd, data)  # all of it, unless the output buffer is full
+        except BlockingIOError:
+            done = 0
+        return done if done == len(data) else done + self._write_fd(fd, data[done:])
 
     @staticmethod
     def _write_fd(fd: int, packet: bytes) -> int:
-        """Write ``packet`` on ``fd``: the bytes written (fewer if the port stays full)."""
-        try:
-            done = os.write(fd, packet)  # all of it, unless the output buffer is full
-        except BlockingIOError:
-            done = 0
-        if done == len(packet):
-            return done
-        data = memoryview(packet)
-        while done < len(data):  # a full output buffer takes the rest in later writes
+        """Write ``packet`` on ``fd`` while the output buffer is full: the bytes written
+        (fewer if the port stays full for a second; the SDK reports a short write)."""
+        data, done = memoryview(packet), 0
+        while done < len(data):
             try:
                 done += os.write(fd, data[done:])
             except BlockingIOError:
                 if not select.select([], [fd], [], 1.0)[1]:
-                    break  # not writable for a second: the SDK reports a short write
+                    break
         return done
 
     def readPort(self, length: int) -> bytes:
