@@ -513,6 +513,9 @@ class ServoBus(ABC):
         what = plan.read_what
 
         def go() -> dict[int, int]:
+            out = None if plan.fast is None else self._fast_sync_read(plan, retry=True)
+            if out is not None:
+                return out
             self._arm_timeout(4 + len(id_list), len(id_list))
             data, result = self._sdk_sync_read(reg.address, reg.size, id_list)
             return self._sync_read_values(plan, data, result, what)
@@ -536,10 +539,11 @@ class ServoBus(ABC):
         decode = plan.register.decode
         return {sid: decode(data[sid][0]) for sid in plan.ids}
 
-    def _fast_sync_read(self, plan: Plan) -> dict[int, int] | None:
-        """One try of the sync read of ``plan`` on a subclass's fast path, counted as a
-        transaction; None: no fast path now (no try made). Failures raise as a
-        primitive's do."""
+    def _fast_sync_read(self, plan: Plan, *, retry: bool = False) -> dict[int, int] | None:
+        """One try of the sync read of ``plan`` on a subclass's fast path; None: no fast
+        path now (no try made). Failures raise as a primitive's do. The first try
+        counts itself as a transaction and gives the reply timer its sample; a
+        ``retry`` (inside :meth:`_transact`) does neither."""
         return None
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:

@@ -132,7 +132,7 @@ class SdkPortBus(ServoBus):
         bytes handed back to the port (:meth:`WireTimedPortMixin.unread`)."""
         raise NotImplementedError
 
-    def _fast_sync_read(self, plan: Plan) -> dict[int, int] | None:
+    def _fast_sync_read(self, plan: Plan, *, retry: bool = False) -> dict[int, int] | None:
         """One Sync Read through :meth:`WireTimedPortMixin.exchange`: parsed with the
         template's ``Struct`` when the replies are a healthy chain's, else by the SDK
         from the same bytes. The reply timer gets the first try's lateness."""
@@ -141,7 +141,7 @@ class SdkPortBus(ServoBus):
             return None
         reader: SyncReadTemplate = plan.fast.read
         reply_ms = reader.reply_size * 10_000.0 / self.baudrate + len(ids) * self.return_delay * 1e3
-        self._stats["transactions"] += 1
+        self._stats["transactions"] += not retry
         buf = port.exchange(
             reader.request,
             reader.reply_size,
@@ -149,7 +149,7 @@ class SdkPortBus(ServoBus):
             margin_ms=margin * 1000,
         )
         if buf is None:  # no POSIX descriptor: the SDK's path makes this try
-            self._stats["transactions"] -= 1
+            self._stats["transactions"] -= not retry
             return None
         parsed = reader.parse(buf)
         if parsed is None:
@@ -165,7 +165,8 @@ class SdkPortBus(ServoBus):
                     if error:
                         self._check_status(sid, error, plan.read_what)
             out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
-        self.reply_timer.observe(time.monotonic() - port.reply_due)
+        if not retry:  # Karn's rule: a retry's reply may be the previous try's
+            self.reply_timer.observe(time.monotonic() - port.reply_due)
         return out
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
