@@ -7,7 +7,10 @@ read, write, sync read, sync write; see :mod:`~robot_ik.drivers.sdk_bus`);
 everything else (register tables, value encoding, retries, timeouts,
 status-error checks, torque off on close) lives here once. The errors are in
 :mod:`~robot_ik.drivers.errors`, the retry policy and the reply timer in
-:mod:`~robot_ik.drivers.retry`.
+:mod:`~robot_ik.drivers.retry`. A subclass may give the control loop's sync read
+and sync write a fast path (``_fast_templates``, ``_fast_sync_read``,
+``_fast_sync_write``): its first try is made there, and a failed one is
+counted, classified and retried here as any other.
 
 Timeouts. Both SDKs wait for a reply ``bytes x byte time + 34 ms`` (twice a
 16 ms USB latency timer plus 2 ms), whatever the baud rate, so one lost reply

@@ -2,7 +2,9 @@
 
 :class:`WireTimedPortMixin` is mixed into a subclass of each SDK's own
 ``PortHandler``: the SDK keeps calling the methods it defines, and they time,
-wait for, read and write the serial port with one system call each.
+wait for, read and write the serial port with one system call each. The bus's
+own control-loop transaction (:meth:`WireTimedPortMixin.exchange`) runs on the
+same descriptor without the SDK: ``tcflush``, ``write``, ``select``, ``read``.
 """
 
 from __future__ import annotations

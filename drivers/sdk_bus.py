@@ -1,4 +1,6 @@
-"""The part of a bus that runs on a vendor SDK: its port handler and packet handler."""
+"""The part of a bus that runs on a vendor SDK: its port handler and packet handler,
+and the control loop's fast path beside them (the bus's own Sync Read / Sync Write
+packets, :mod:`~robot_ik.drivers.sync_packets`, on the port's descriptor)."""
 
 from __future__ import annotations
 
