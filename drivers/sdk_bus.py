@@ -156,7 +156,10 @@ class SdkPortBus(ServoBus):
         parsed = reader.parse(buf)
         if parsed is None:
             port.unread(buf)
-            data, result = self._fallback_replies(plan)
+            if buf:
+                data, result = self._fallback_replies(plan)
+            else:  # silence until the deadline: no packet for the SDK's parser either
+                data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
             self._fast_read_answered(ids, result == self.sdk.COMM_SUCCESS)
             out = self._sync_read_values(plan, data, result, plan.read_what)
         else:
