@@ -2,13 +2,16 @@
 
 :class:`WireTimedPortMixin` is mixed into a subclass of each SDK's own
 ``PortHandler``: the SDK keeps calling the methods it defines, and they time,
-wait for, read and write the serial port with one system call each.
+wait for, read and write the serial port with one system call each. The bus's
+own control-loop transaction (:meth:`WireTimedPortMixin.exchange`) runs on the
+same descriptor without the SDK: ``tcflush``, ``write``, ``select``, ``read``.
 """
 
 from __future__ import annotations
 
 import os
 import select
+import termios
 import time
 from typing import Any
 
@@ -43,8 +46,9 @@ class WireTimedPortMixin:
     * ``getCurrentTime()`` / ``isPacketTimeout()``: the SDKs' deadline rule on the
       monotonic clock (theirs read the wall clock, which can step).
 
-    The bus's own Sync Read (:mod:`~robot_ik.drivers.sync_packets`) reads with
-    :meth:`read_reply` and hands what it cannot parse back with :meth:`unread`.
+    The bus's own Sync Read (:mod:`~robot_ik.drivers.sync_packets`) goes through
+    :meth:`exchange` (or, on a port without a POSIX descriptor, :meth:`read_reply`)
+    and hands what it cannot parse back with :meth:`unread`.
     """
 
     slack_ms: float | None = None
@@ -55,7 +59,12 @@ class WireTimedPortMixin:
     #: How long before the replies' wire time is over :meth:`read_reply` wakes [ms]
     #: (a sleep can overrun by the kernel's timer slack, 50 us by default).
     wake_early_ms: float = 0.2
+    #: When the packets this port wrote have left the wire [monotonic s].
+    wire_free: float = 0.0
+    #: When the last byte of the replies awaited by :meth:`exchange` is due [monotonic s].
+    reply_due: float = 0.0
     _pending: bytearray | None = None  # bytes read from the port, not yet asked for
+    _min_read: int = 0  # the port's VMIN now (pyserial opens it with 0)
     ser: Any
     packet_start_time: float
     packet_timeout: float
@@ -90,32 +99,144 @@ class WireTimedPortMixin:
         self.ser.reset_input_buffer()
         if self._pending:
             self._pending.clear()
+        self.set_min_read(0)  # the SDK's reads wait for any byte
 
-    def _fd(self) -> int | None:
-        """The descriptor pyserial opened (None: not open, or not a POSIX port)."""
-        ser = self.ser
-        fd = getattr(ser, "fd", None)
-        return fd if type(fd) is int and ser.is_open else None
+    def set_min_read(self, count: int) -> None:
+        """Set the terminal's ``VMIN`` to ``count`` (at most 255), if it is not that now.
+
+        On Linux's terminal line discipline, ``select`` reports a descriptor with
+        ``VMIN = n`` and ``VTIME = 0`` readable only once ``n`` bytes are in (a read
+        still returns what is there at once, the descriptor being non-blocking): a
+        wait for a chain's replies then wakes the process once, when the last one is
+        in, not once per reply. Where ``select`` ignores ``VMIN`` it wakes earlier,
+        which costs wake-ups, not correctness.
+        """
+        count = min(255, count)
+        fd = self.descriptor()
+        if count == self._min_read or fd is None:
+            return
+        attrs = termios.tcgetattr(fd)
+        attrs[6][termios.VMIN], attrs[6][termios.VTIME] = count, 0
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        self._min_read = count
+
+    def exchange(
+        self, request: bytes, reply_size: int, *, reply_ms: float, margin_ms: float
+    ) -> bytes | bytearray | None:
+        """Send ``request`` and collect up to ``reply_size`` bytes, on the descriptor
+        itself: unread input dropped (``tcflush``), one ``write``, then ``select``
+        (with ``VMIN`` at the reply size, see :meth:`set_min_read`) and ``read``
+        until the bytes are in or the deadline passes.
+
+        The wire is half duplex: the request goes out when the packets written before
+        it have left (:attr:`wire_free`), the replies take ``reply_ms`` [ms] after it
+        (return delays and their bytes); :attr:`reply_due` is when the last byte is
+        due and the deadline is ``margin_ms`` [ms] later (also the SDK's packet
+        timeout, for the SDK's parser if the bytes go back to it, :meth:`unread`).
+        The wait is on the descriptor, not a timer: it ends when the last byte is in
+        (a sleep through the replies' wire time overran by 100-150 us on a loaded
+        host, and cost as much CPU as the wake-ups it saved).
+
+        Returns:
+            The bytes that came (fewer at a timeout or when the request could not
+            all be written, more when something extra came with them), or None if
+            the port has no POSIX descriptor (the caller takes the SDK's path).
+
+        Raises:
+            serial.SerialException: the port is gone (readable without data).
+            OSError: the descriptor failed (a vanished device).
+        """
+        fd = self.descriptor()
+        if fd is None:
+            return None
+        if self._pending:
+            self._pending.clear()
+        termios.tcflush(fd, termios.TCIFLUSH)
+        if self._min_read != min(255, reply_size):
+            self.set_min_read(reply_size)
+        start = time.monotonic()
+        try:
+            sent = os.write(fd, request)  # all of it, unless the output buffer is full
+        except BlockingIOError:
+            sent = 0
+        if sent != len(request):
+            sent += self._write_fd(fd, request[sent:])
+        byte_s = self.tx_time_per_byte / 1000.0
+        self.wire_free = max(start, self.wire_free) + len(request) * byte_s
+        due = self.reply_due = self.wire_free + reply_ms / 1000.0
+        self.packet_start_time, self.packet_timeout = start * 1000.0, (due - start) * 1000.0
+        self.packet_timeout += margin_ms
+        if sent != len(request):
+            return b""  # a request cut short gets no reply
+        deadline = due + margin_ms / 1000.0
+        if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
+            return b""
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            data = b""
+        if len(data) >= reply_size:  # the good path: one wake-up, one read
+            return data
+        if not data:  # readable, yet nothing there
+            data = self._read_ready(fd)  # raises if the port is gone
+        return self._read_rest(fd, bytearray(data), reply_size, deadline)
+
+    def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
+        """``buf`` completed to ``size`` bytes from ``fd`` until ``deadline`` [monotonic s]."""
+        while len(buf) < size:
+            self.set_min_read(size - len(buf))  # where select did not wait for them all
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select((fd,), (), (), left)[0]:
+                break
+            buf += self._read_ready(fd)
+        return buf
+
+    def _read_ready(self, fd: int) -> bytes:
+        """What has arrived on ``fd``, which ``select`` reported readable."""
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise serial.SerialException(
+                f"{self.ser.port}: readable but returned no data (device disconnected?)"
+            )
+        return data
+
+    def descriptor(self) -> int | None:
+        """The descriptor pyserial opened (None: not open, or not a POSIX port; pyserial
+        sets ``fd`` to None when it closes the port)."""
+        fd = getattr(self.ser, "fd", None)
+        return fd if type(fd) is int else None
 
     def writePort(self, packet: Any) -> int:
-        fd = self._fd()
+        now = time.monotonic()
+        self.wire_free = max(now, self.wire_free) + len(packet) * self.tx_time_per_byte / 1000.0
+        fd = self.descriptor()
         if fd is None:
             return int(self.ser.write(packet))
-        data = memoryview(packet if isinstance(packet, bytes) else bytes(packet))
+        data = packet if isinstance(packet, bytes) else bytes(packet)
         try:
             done = os.write(fd, data)  # all of it, unless the output buffer is full
         except BlockingIOError:
             done = 0
-        while done < len(data):  # a full output buffer takes the rest in later writes
+        return done if done == len(data) else done + self._write_fd(fd, data[done:])
+
+    @staticmethod
+    def _write_fd(fd: int, packet: bytes) -> int:
+        """Write ``packet`` on ``fd`` while the output buffer is full: the bytes written
+        (fewer if the port stays full for a second; the SDK reports a short write)."""
+        data, done = memoryview(packet), 0
+        while done < len(data):
             try:
                 done += os.write(fd, data[done:])
             except BlockingIOError:
                 if not select.select([], [fd], [], 1.0)[1]:
-                    break  # not writable for a second: the SDK reports a short write
+                    break
         return done
 
     def readPort(self, length: int) -> bytes:
-        fd = self._fd()
+        fd = self.descriptor()
         if fd is None:
             return self._read_serial(length)
         if self._pending is None:
@@ -141,7 +262,7 @@ class WireTimedPortMixin:
             time.sleep(left_ms / 1000)
         if self._pending is None:
             self._pending = bytearray()
-        pending, fd = self._pending, self._fd()
+        pending, fd = self._pending, self.descriptor()
         while len(pending) < size:
             pending += self._read_fd(fd) if fd is not None else self._read_serial(size)
             if len(pending) < size and self.isPacketTimeout():
@@ -155,6 +276,7 @@ class WireTimedPortMixin:
         if self._pending is None:
             self._pending = bytearray()
         self._pending[:0] = data
+        self.set_min_read(0)  # the SDK's reads wait for any byte
 
     def _read_fd(self, fd: int) -> bytes:
         """What has arrived on ``fd``, waiting for it until the packet deadline."""
@@ -167,15 +289,7 @@ class WireTimedPortMixin:
         remaining_ms = self.packet_timeout - (time.monotonic() * 1000.0 - self.packet_start_time)
         if remaining_ms <= 0 or not select.select([fd], [], [], min(remaining_ms, 1.0) / 1000)[0]:
             return b""
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            return b""
-        if not data:
-            raise serial.SerialException(
-                f"{self.ser.port}: readable but returned no data (device disconnected?)"
-            )
-        return data
+        return self._read_ready(fd)
 
     def _read_serial(self, length: int) -> bytes:
         """Through pyserial (ports without a POSIX descriptor)."""

@@ -1,13 +1,22 @@
-"""The part of a bus that runs on a vendor SDK: its port handler and packet handler."""
+"""The part of a bus that runs on a vendor SDK: its port handler and packet handler,
+and the control loop's fast path beside them (the bus's own Sync Read / Sync Write
+packets, :mod:`~robot_ik.drivers.sync_packets`, on the port's descriptor)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable
 from typing import Any, ClassVar
 
-from robot_ik.drivers.bus import ServoBus
+from robot_ik.drivers.bus import Plan, ServoBus
 from robot_ik.drivers.errors import BusError
-from robot_ik.drivers.sync_packets import Replies
+from robot_ik.drivers.sync_packets import (
+    Replies,
+    SyncReadTemplate,
+    SyncTemplates,
+    SyncWriteTemplate,
+)
+from robot_ik.drivers.tables import Register
 from robot_ik.errors import InputError
 
 
@@ -103,6 +112,78 @@ class SdkPortBus(ServoBus):
             return out, int(self.sdk.COMM_SUCCESS)
         port.unread(buf)
         return fallback()
+
+    # -- the control loop's fast path ----------------------------------------
+    def _fast_templates(self, register: Register, ids: list[int]) -> SyncTemplates:
+        """The Sync Read and (for a writable register) Sync Write of ``register`` on
+        ``ids``, values packed and unpacked with the register's own struct code."""
+        args = (self.protocol, register.address, register.size, ids)
+        code = register.wire_code
+        writer = SyncWriteTemplate(*args, code=code) if register.access == "RW" else None
+        return SyncTemplates(SyncReadTemplate(*args, code=code), writer)
+
+    def _fast_read_wanted(self, ids: list[int]) -> bool:
+        """Whether the chain is read with the template's Sync Read now."""
+        return True
+
+    def _fast_read_answered(self, ids: list[int], ok: bool) -> None:
+        """What one fast-path Sync Read told about the chain (``ok``: it answered)."""
+
+    def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:
+        """The replies of a fast-path Sync Read through the SDK's own parser, from the
+        bytes handed back to the port (:meth:`WireTimedPortMixin.unread`)."""
+        raise NotImplementedError
+
+    def _fast_sync_read(self, plan: Plan, *, retry: bool = False) -> dict[int, int] | None:
+        """One Sync Read through :meth:`WireTimedPortMixin.exchange`: parsed with the
+        template's ``Struct`` when the replies are a healthy chain's, else by the SDK
+        from the same bytes. The reply timer gets the first try's lateness."""
+        port, ids, margin = self._port, plan.ids, self.margin
+        if margin is None or not self._fast_read_wanted(ids):
+            return None
+        reader: SyncReadTemplate = plan.fast.read
+        reply_ms = reader.reply_size * 10_000.0 / self.baudrate + len(ids) * self.return_delay * 1e3
+        self._stats["transactions"] += not retry
+        buf = port.exchange(
+            reader.request,
+            reader.reply_size,
+            reply_ms=reply_ms,
+            margin_ms=margin * 1000,
+        )
+        if buf is None:  # no POSIX descriptor: the SDK's path makes this try
+            self._stats["transactions"] -= not retry
+            return None
+        parsed = reader.parse(buf)
+        if parsed is None:
+            port.unread(buf)
+            if buf:
+                data, result = self._fallback_replies(plan)
+            else:  # silence until the deadline: no packet for the SDK's parser either
+                data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
+            self._fast_read_answered(ids, result == self.sdk.COMM_SUCCESS)
+            out = self._sync_read_values(plan, data, result, plan.read_what)
+        else:
+            errors, raw = parsed
+            self._fast_read_answered(ids, True)
+            if any(errors):  # never dropped: the bus's status check names each
+                for sid, error in zip(ids, errors, strict=True):
+                    if error:
+                        self._check_status(sid, error, plan.read_what)
+            out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
+        if not retry:  # Karn's rule: a retry's reply may be the previous try's
+            self.reply_timer.observe(time.monotonic() - port.reply_due)
+        return out
+
+    def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
+        """One Sync Write from the template: the values packed, one ``write``."""
+        writer: SyncWriteTemplate | None = plan.fast.write
+        if writer is None:
+            return False
+        packet = writer.packet(wire)
+        self._stats["transactions"] += 1
+        if self._port.writePort(packet) != len(packet):
+            raise self._fail(int(self.sdk.COMM_TX_FAIL), f"sync write {plan.label}")
+        return True
 
     def _result_kind(self, result: int) -> str:
         if result == self.sdk.COMM_SUCCESS:
