@@ -20,9 +20,10 @@ Both outputs are scored by :func:`robot_ik.retarget.quality.assess` on the bundl
 the bundled mapping's segments and soles: limb-direction error, planted-foot speed,
 penetration and floating, self-penetration, smoothness. The targets of the JSON's
 ``targets`` table are checked per case (``targets_met``). Each case also records the
-retargeter with its limb-direction task on (``robot_ik_with_directions``, one run) and
-the limb-direction error the robot's joints can reach with that task alone
-(``direction_floor``).
+retargeter with its limb-direction task off (``robot_ik_without_directions``, one run:
+the bundled mappings' ``[direction] weight`` is the default) and the limb-direction
+error the robot's joints can reach with that task alone, without and with the
+self-collision rows (``direction_floor``, ``direction_floor_with_collisions``).
 
 Beside them, the right-arm mapping onto ``so101`` and ``koch`` runs beside mink doing the
 same per-frame IK (GMR retargets no arms): one ``FrameTask`` per mapped frame with the same
@@ -62,11 +63,7 @@ from robot_ik.retarget.quality import (  # noqa: E402
     assess,
     limb_segments,
 )
-from robot_ik.retarget.retargeter import (  # noqa: E402
-    DIRECTION_WEIGHT,
-    RetargetResult,
-    foot_skate,
-)
+from robot_ik.retarget.retargeter import RetargetResult, foot_skate  # noqa: E402
 from robot_ik.retarget.targets import build_targets  # noqa: E402
 from robot_ik.robot import Robot  # noqa: E402
 
@@ -148,14 +145,14 @@ def _ours(robot_name: str, clip: str, repeat: int) -> tuple[dict[str, Any], Reta
     )
 
 
-def _with_directions(ctx: Any) -> dict[str, Any]:
-    """The same case with the limb-direction task on (``DIRECTION_WEIGHT``), one run:
-    the yardstick's figures that it moves."""
+def _without_directions(ctx: Any) -> dict[str, Any]:
+    """The same case with the limb-direction task off (positions alone), one run: the
+    yardstick's figures that the task moves."""
     robot, mapping, cal, human, _ = ctx
-    res = Retargeter(robot, mapping, cal, direction_weight=DIRECTION_WEIGHT).run(human)
+    res = Retargeter(robot, mapping, cal, direction_weight=0.0).run(human)
     q = assess(human, res.trajectory, robot, mapping, alignment=cal).as_dict()
     return {
-        "direction_weight": DIRECTION_WEIGHT,
+        "direction_weight": 0.0,
         "fps": round(res.report.fps, 1),
         "limb_direction_mean_deg": q["limb_direction"]["mean_deg"],
         "limb_direction_p95_deg": q["limb_direction"]["p95_deg"],
@@ -168,19 +165,24 @@ def _with_directions(ctx: Any) -> dict[str, Any]:
     }
 
 
-def _direction_floor(ctx: Any, *, every: int = 4, steps: int = 20) -> dict[str, Any]:
+def _direction_floor(
+    ctx: Any, *, collisions: bool = False, every: int = 4, steps: int = 20
+) -> dict[str, Any]:
     """The limb-direction error the robot's joints can reach [deg]: on every
     ``every``-th frame, ``steps`` damped Gauss-Newton steps of the direction task alone
-    (no positions, feet or collisions; joint ranges kept), warm-started from the
-    previous sample. A robot whose joint ranges cannot take the person's pose shows it
-    here; one whose links would pass through each other to take it does not."""
-    robot, mapping, cal, human, _ = ctx
+    (no positions or feet; joint ranges kept; with ``collisions`` also the retargeter's
+    self-collision rows), warm-started from the previous sample. A robot whose joint
+    ranges (or, with ``collisions``, whose own links) keep it from the person's limb
+    directions shows it here; the steps are local, so this is what they reach, not a
+    proven bound."""
+    robot, mapping, cal, human, rt = ctx
     segs = limb_segments(mapping, human.names)
     ends = [
         tuple((mapping.keypoint(n).frame, mapping.keypoint(n).offset) for n in s.robot)
         for s in segs
     ]
     task = DirectionTask(ends)  # type: ignore[arg-type]
+    col = rt.collision_task if collisions else None
     cols = np.array([[human.index(s.human[0]), human.index(s.human[1])] for s in segs])
     U = (human.positions[:, cols[:, 1]] - human.positions[:, cols[:, 0]]) @ cal.A.T
     q = cal.q_ref.copy()
@@ -190,6 +192,10 @@ def _direction_floor(ctx: Any, *, every: int = 4, steps: int = 20) -> dict[str, 
         task.set_target(U[i])
         for _ in range(steps):
             e, J = task.compute_error(robot, q), task.compute_jacobian(robot, q)
+            if col is not None:
+                col.column_scale = None
+                e = np.concatenate([e, col.compute_error(robot, q)])
+                J = np.vstack([J, col.compute_jacobian(robot, q)])
             H = J.T @ J + 1e-3 * np.eye(robot.nv)
             q = np.clip(robot.integrate(q, -np.linalg.solve(H, J.T @ e)), lo, hi)
         e = task.compute_error(robot, q).reshape(-1, 3)  # |n - u| = 2 sin(θ/2)
@@ -202,16 +208,21 @@ def _direction_floor(ctx: Any, *, every: int = 4, steps: int = 20) -> dict[str, 
             "mean_deg": round(float(v.mean()), 2),
             "p95_deg": round(float(np.percentile(v, 95)), 2),
         }
-    return {
+    out: dict[str, Any] = {
         "frames": len(A),
         "mean_deg": round(float(A.mean()), 2),
         "p95_deg": round(float(np.percentile(A, 95)), 2),
         "kinds": kinds,
         "method": (
-            f"direction task alone (no positions, feet or collisions), {steps} damped "
-            f"Gauss-Newton steps per frame, every {every}th frame"
+            f"direction task alone (no positions or feet"
+            f"{'; self-collision rows on' if col is not None else ', no collisions'}), "
+            f"{steps} damped Gauss-Newton steps per frame, every {every}th frame"
         ),
     }
+    if col is not None:
+        robot.forward(q)
+        out["last_sample_min_pair_distance_m"] = round(float(col.distances(robot)[0].min()), 4)
+    return out
 
 
 def _gmr(robot_name: str, clip: str, repeat: int, ctx: Any) -> dict[str, Any]:
@@ -415,8 +426,9 @@ def _humanoid_rows(args: argparse.Namespace) -> list[dict[str, Any]]:
         for clip in (*WALKS, HOP):
             ours, _, ctx = _ours(robot_name, clip, args.repeat)
             row: dict[str, Any] = {"robot": robot_name, "clip": clip, "robot_ik": ours}
-            row["robot_ik_with_directions"] = _with_directions(ctx)
+            row["robot_ik_without_directions"] = _without_directions(ctx)
             row["direction_floor"] = _direction_floor(ctx)
+            row["direction_floor_with_collisions"] = _direction_floor(ctx, collisions=True)
             if robot_name not in ("g1", "toddlerbot"):
                 row["gmr"] = "GMR has no model of this robot"
             elif not args.no_gmr:

@@ -12,7 +12,7 @@ from robot_ik import HumanMotion, Robot, read_bvh
 from robot_ik.retarget import bundled_mapping
 from robot_ik.retarget.calibrate import calibrate
 from robot_ik.retarget.quality import assess
-from robot_ik.retarget.retargeter import DIRECTION_WEIGHT, Retargeter
+from robot_ik.retarget.retargeter import Retargeter
 
 WALK = "cmu_02_01_walk.bvh"
 
@@ -70,11 +70,22 @@ def test_hop_keeps_planted_legs_apart(mocap_dir: Path, robot_name: str) -> None:
     assert q["floor"]["frames_below"] == 0
 
 
+def test_default_tracks_the_persons_limb_directions(walk: HumanMotion) -> None:
+    """Regression: with position targets alone (the default before the bundled mappings
+    set ``[direction] weight``) the G1's limbs were 5.4° off the person's on this walk
+    on average; the limb-direction task brings them under 3° with the feet still planted
+    and the limbs apart."""
+    q = _score("g1", walk)
+    assert q["limb_direction"]["mean_deg"] <= 3.0, q["limb_direction"]
+    assert q["planted_foot"]["median_mmps"] <= 10.0
+    assert q["self_collision"]["frames"] <= 0.01 * q["frames"]
+
+
 def test_direction_task_brings_the_limbs_along_the_persons(walk: HumanMotion) -> None:
     """The limb-direction task lowers the yardstick's limb-direction error on the G1
     against positions alone, with the feet still planted."""
     short = walk.slice(0, 150)
-    without = _score("g1", short)
-    with_ = _score("g1", short, direction_weight=DIRECTION_WEIGHT)
-    assert with_["limb_direction"]["mean_deg"] < 0.9 * without["limb_direction"]["mean_deg"]
+    without = _score("g1", short, direction_weight=0.0)
+    with_ = _score("g1", short)
+    assert with_["limb_direction"]["mean_deg"] < 0.7 * without["limb_direction"]["mean_deg"]
     assert with_["planted_foot"]["median_mmps"] <= 10.0

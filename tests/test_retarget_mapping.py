@@ -268,6 +268,23 @@ def test_collision_table() -> None:
         parse_mapping(_with(collision={"radius": 1.0}), path="mini.toml")
 
 
+def test_direction_table() -> None:
+    assert parse_mapping(_with(), path="mini.toml").direction_weight == 0.0
+    assert parse_mapping(_with(direction={"weight": 1.5}), path="mini.toml").direction_weight == 1.5
+    with pytest.raises(ConfigError, match=r"direction.weight: expected a finite number >= 0"):
+        parse_mapping(_with(direction={"weight": -1.0}), path="mini.toml")
+    with pytest.raises(ConfigError, match="direction: unknown key 'gain'"):
+        parse_mapping(_with(direction={"gain": 1.0}), path="mini.toml")
+
+
+def test_bundled_humanoid_mappings_track_limb_directions() -> None:
+    """The G1 and ToddlerBot mappings turn the limb-direction task on; op3's leaves it
+    off (its arms cannot hang along the person's without entering its body)."""
+    assert bundled_mapping("g1").direction_weight > 0
+    assert bundled_mapping("toddlerbot").direction_weight > 0
+    assert bundled_mapping("op3").direction_weight == 0
+
+
 def test_contact_thresholds_come_in_pairs() -> None:
     with pytest.raises(ConfigError, match="give height and release_height together"):
         parse_mapping(_with(contact={"height": 0.02}), path="mini.toml")

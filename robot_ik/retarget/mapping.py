@@ -63,7 +63,9 @@ chain's ``offset`` bones, below 1 to keep a human's reach inside a smaller works
 the offline Butterworth, ``min_cutoff`` [Hz] and ``beta`` for the live One Euro filter),
 ``[ik]`` (``method``, ``max_iter``), ``[collision]`` (``enabled``, ``margin`` [m],
 ``weight``, ``pairs = [[["left_elbow_link"], ["torso_link"]], ...]``: bodies against
-bodies; default pairs from the model), ``[reference]`` (``q = {joint = value}``: the robot
+bodies; default pairs from the model), ``[direction]`` (``weight``: of the limb-direction
+task, :class:`~robot_ik.retarget.direction_task.DirectionTask`, on a floating base;
+default 0, none), ``[reference]`` (``q = {joint = value}``: the robot
 pose that corresponds to the human reference pose, default the model's neutral pose;
 ``human = "auto" | "first" | "rest"``: the default human reference, see
 :func:`robot_ik.retarget.calibrate.calibrate`; a rest pose that is not a T-pose is turned
@@ -121,6 +123,7 @@ _TOP_KEYS = (
     "reference",
     "scale",
     "collision",
+    "direction",
 )
 _KEYPOINT_KEYS = (
     "frame",
@@ -267,6 +270,8 @@ class RetargetMap:
         velocity_limit: joint speed bound [rad/s] (or [m/s] for slides).
         filter: filter settings.
         collision: self-collision avoidance settings.
+        direction_weight: weight of the limb-direction task (``[direction] weight``;
+            0: none).
         method: IK method name.
         max_iter: IK iterations per frame.
         reference_q: ``{joint: value}`` robot reference pose (over the neutral pose).
@@ -290,6 +295,7 @@ class RetargetMap:
     velocity_limit: float = 8.0
     filter: FilterParams = FilterParams()
     collision: CollisionParams = CollisionParams()
+    direction_weight: float = 0.0
     method: str = "dls"
     max_iter: int = 4
     reference_q: dict[str, float] = field(default_factory=dict)
@@ -401,6 +407,7 @@ def parse_mapping(data: MappingABC[str, Any], *, path: str = "<string>") -> Reta
         velocity_limit=_parse_limits(top.at("limits"), data.get("limits", {})),
         filter=_parse_filter(top.at("filter"), data.get("filter", {})),
         collision=_parse_collision(top.at("collision"), data.get("collision", {})),
+        direction_weight=_parse_direction(top.at("direction"), data.get("direction", {})),
         method=method,
         max_iter=max_iter,
         reference_q=reference.q,
@@ -671,6 +678,13 @@ def _parse_collision(at: Fields, raw: Any) -> CollisionParams:
         weight=at.at("weight").num(t.get("weight", d.weight)),
         pairs=_parse_pairs(at.at("pairs"), t.get("pairs", [])),
     )
+
+
+def _parse_direction(at: Fields, raw: Any) -> float:
+    """``[direction]``: ``weight`` (>= 0) of the limb-direction task."""
+    t = at.table(raw)
+    at.unknown_keys(t, ("weight",))
+    return at.at("weight").num(t.get("weight", 0.0))
 
 
 def _parse_pairs(at: Fields, raw: Any) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:

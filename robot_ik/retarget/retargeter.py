@@ -82,7 +82,6 @@ FilterMode = Literal["auto", "none", "butterworth", "one_euro"]
 FILTER_MODES = ("auto", "none", "butterworth", "one_euro")
 
 __all__ = [
-    "DIRECTION_WEIGHT",
     "FILTER_MODES",
     "RetargetReport",
     "RetargetResult",
@@ -246,13 +245,11 @@ def foot_length(robot: Robot, frame: str) -> float | None:
 
 
 _FREEZE_TIME = 0.1  # [s] a held leg fades out of the collision avoidance over this
-# A weight of the limb-direction rows (each ≈ weight × angle [rad]) beside the
-# keypoints' position rows (weight × error [m]); see the ``direction_weight`` option.
-DIRECTION_WEIGHT = 0.3
 # Margin of the pairs on one leg (an ankle against its hip in a deep squat), as a
 # fraction of the mapping's: enough to stop a contact, too small to hold a bent knee.
 _SAME_LEG_MARGIN = 0.25
 _LEG_PENETRATION_GAIN = 40.0  # slope of a leg pair's row 5 mm into contact (see _collision_task)
+_ARM_PENETRATION_GAIN = 5.0  # the same for the other pairs (an arm against anything)
 
 
 class Retargeter:
@@ -305,11 +302,9 @@ class Retargeter:
             (:class:`~robot_ik.retarget.direction_task.DirectionTask`: the robot's
             upper arms, forearms, thighs, shanks and trunk along the person's, the
             segments of :func:`~robot_ik.retarget.quality.limb_segments`), on a
-            floating-base robot; 0 (the default): none. ``DIRECTION_WEIGHT`` is the
-            weight measured in benchmarks/retarget_bench.py: it lowers the limb-direction
-            error of the G1 and ToddlerBot by a quarter to a half; on op3, whose short
-            arms their position keypoints and its broad hips hold 20-30° off the
-            person's, it pulls an elbow into a leg.
+            floating-base robot; default: the mapping's ``[direction] weight``; 0: none.
+            The bundled humanoid mappings set it (benchmarks/retarget_bench.py has the
+            figures with and without it).
 
     Raises:
         InputError: an unknown method or filter, or a calibration of another robot.
@@ -336,7 +331,7 @@ class Retargeter:
         settle_tol: float = 1e-2,
         keypoints: Collection[str] | None = None,
         extra_tasks: Sequence[Task] = (),
-        direction_weight: float = 0.0,
+        direction_weight: float | None = None,
     ) -> None:
         if calibration.robot != robot.name or len(calibration.parent) != len(mapping.keypoints):
             raise InputError(
@@ -367,7 +362,9 @@ class Retargeter:
                 mapping.keypoint(name)  # an unknown name raises, listing the mapping's names
             self.contacts_enabled &= all(f.frame in keypoints for f in mapping.feet)
         self._build_keypoint_tasks(keypoints)
-        self.direction_task = self._direction_task(keypoints, direction_weight)
+        self.direction_task = self._direction_task(
+            keypoints, mapping.direction_weight if direction_weight is None else direction_weight
+        )
         self._setup_legs()
         self._build_problem(extra_tasks, collisions)
         self._balance = None
@@ -643,7 +640,7 @@ class Retargeter:
         groups = [self._pair_group(p) for p in pairs]
         # Leg pairs stop harder past contact (two planted legs in each other stay so);
         # an arm's rows stay gentler, so that a step swinging it past the body is kept.
-        gains = [_LEG_PENETRATION_GAIN if g else 5.0 for g in groups]
+        gains = [_LEG_PENETRATION_GAIN if g else _ARM_PENETRATION_GAIN for g in groups]
         return CollisionAvoidanceTask(
             pairs, margin=margins, weight=cp.weight, groups=groups, penetration_gain=gains
         )
