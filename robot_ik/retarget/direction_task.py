@@ -129,44 +129,53 @@ class DirectionTask(WriterTask):
     def make_writer(self, robot: Robot, e: FloatArray, J: FloatArray) -> Writer:
         m, data = robot.model, robot.data
         frames = [robot.frame(f) for f, _ in self.points]
-        site_ids = [fr.id if fr.kind == "site" else -1 for fr in frames]
-        body_ids = [fr.body_id for fr in frames]
-        offsets = [None if o is None else np.array(o) for _, o in self.points]
         n_pts, nv = len(frames), robot.nv
+        sites = [k for k, fr in enumerate(frames) if fr.kind == "site"]
+        bodies = [k for k, fr in enumerate(frames) if fr.kind != "site"]
+        site_cols, site_ids = np.array(sites, int), np.array([frames[k].id for k in sites], int)
+        body_cols, body_ids = np.array(bodies, int), np.array([frames[k].id for k in bodies], int)
+        offsets = np.array([(0.0, 0.0, 0.0) if o is None else o for _, o in self.points])
+        off_cols = np.flatnonzero(np.any(offsets != 0.0, axis=1))
+        jac_bodies = [fr.body_id for fr in frames]
         P = np.zeros((n_pts, 3))
+        R = np.zeros((n_pts, 9))
         JP = np.zeros((n_pts, 3, nv))
         a, b = self._ends[:, 0], self._ends[:, 1]
-        w = self.weight
-        row_w = None if np.all(self.scales == 1.0) else self.scales[:, None]
+        dJ = np.zeros((len(a), 3, nv))
+        # The weight and the per-segment scales on every row, folded into one factor.
+        row_w = (self.weight * self.scales)[:, None]
         E = e.reshape(-1, 3)
         JS = J.reshape(-1, 3, nv)
         views = np.shares_memory(E, e) and np.shares_memory(JS, J)
         if not views:  # buffers that do not reshape in place: write through copies
             E, JS = np.zeros((len(a), 3)), np.zeros((len(a), 3, nv))
         eye = np.eye(3)
+        mj_jac = mujoco.mj_jac
+        rows = [P[k] for k in range(n_pts)]  # views: no row indexing per call
+        jacs = [JP[k] for k in range(n_pts)]
 
         def write() -> tuple[float, float]:
+            if len(site_cols):
+                P[site_cols] = data.site_xpos[site_ids]
+                R[site_cols] = data.site_xmat[site_ids]
+            if len(body_cols):
+                P[body_cols] = data.xpos[body_ids]
+                R[body_cols] = data.xmat[body_ids]
+            if len(off_cols):
+                P[off_cols] += np.einsum(
+                    "kij,kj->ki", R[off_cols].reshape(-1, 3, 3), offsets[off_cols]
+                )
             for k in range(n_pts):
-                s = site_ids[k]
-                if s >= 0:
-                    pos, rot = data.site_xpos[s], data.site_xmat[s]
-                else:
-                    pos, rot = data.xpos[body_ids[k]], data.xmat[body_ids[k]]
-                off = offsets[k]
-                if off is None:
-                    P[k] = pos
-                else:
-                    P[k] = pos + rot.reshape(3, 3) @ off
-                mujoco.mj_jac(m, data, JP[k], None, P[k], body_ids[k])
+                mj_jac(m, data, jacs[k], None, rows[k], jac_bodies[k])
             d = P[b] - P[a]
-            length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+            length = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-9)
             n = d / length[:, None]
             np.subtract(n, self._goal, out=E)
-            proj = (eye - n[:, :, None] * n[:, None, :]) / length[:, None, None]
-            np.matmul(proj, JP[b] - JP[a], out=JS)
-            if row_w is not None:
-                np.multiply(E, row_w, out=E)
-                np.multiply(JS, row_w[:, :, None], out=JS)
+            np.multiply(E, row_w, out=E)
+            proj = eye - n[:, :, None] * n[:, None, :]
+            proj *= (row_w[:, 0] / length)[:, None, None]
+            np.subtract(JP.take(b, axis=0), JP.take(a, axis=0), out=dJ)
+            np.matmul(proj, dJ, out=JS)
             off_rows = ~self._active
             if off_rows.any():
                 E[off_rows] = 0.0
@@ -174,9 +183,6 @@ class DirectionTask(WriterTask):
             if not views:
                 e[:] = E.reshape(-1)
                 J[:] = JS.reshape(-1, nv)
-            if w != 1.0:
-                np.multiply(e, w, out=e)
-                np.multiply(J, w, out=J)
             return 0.0, 0.0
 
         return write

@@ -558,6 +558,8 @@ class Retargeter:
         by_col = {k: t for k, t in (*self._pose_tasks, *self._pos_tasks)}
         # Replanting corrects slips up to 5 mm (the task's error is weighted).
         self._replant_reach2 = (0.005 * max(mapping.contact.weight, 1.0)) ** 2
+        # ... and leaves a sole within 0.01 mm of its pin as it is (no kinematics spent).
+        self._replant_done2 = (1e-5 * max(mapping.contact.weight, 1.0)) ** 2
         # Each sole's own task, with its own buffers, for replanting (:meth:`_replant`).
         self._sole_writers: list[tuple[Callable[[], object], FloatArray, FloatArray] | None] = []
         for f in mapping.feet:
@@ -941,6 +943,7 @@ class Retargeter:
         robot = self.robot
         lim_q = np.full(robot.nq, np.inf)  # the speed bound per qpos entry [rad]
         lim_q[self._scalar_q] = lim
+        synced = False  # robot.data at q
         for i, held in enumerate(self._contact):
             sole = self._sole_writers[i]
             cols = self._leg_dofs[i]
@@ -952,11 +955,16 @@ class Retargeter:
             if q_prev is not None:  # inside the joint speed bound too
                 lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
                 hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
-            robot.set_q(q)
+            if not synced:
+                robot.set_q(q)
+                synced = True
             write()
             e = e_buf.copy()
-            if float(e @ e) > self._replant_reach2:
-                continue  # a large slip is a real conflict (a leg in the way): leave it
+            slip2 = float(e @ e)
+            # A large slip is a real conflict (a leg in the way): leave it; a sole
+            # already on its pin needs nothing.
+            if slip2 > self._replant_reach2 or slip2 <= self._replant_done2:
+                continue
             for _ in range(iterations):
                 J = J_buf[:, cols]
                 H = J.T @ J
@@ -965,9 +973,11 @@ class Retargeter:
                 trial = q.copy()
                 trial[qi] = np.minimum(np.maximum(q[qi] - step, lo), hi)
                 robot.set_q(trial)
+                synced = False
                 write()  # e_buf, J_buf now at the trial
                 if float(e_buf @ e_buf) >= float(e @ e):
                     break  # keep only steps that bring the sole closer to its pin
+                synced = True
                 q[:] = trial
                 e = e_buf.copy()
 
