@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robot_ik.errors import InputError, UnknownNameError
-from robot_ik.ik.tasks import Writer, WriterTask
+from robot_ik.ik.tasks import ErrorWriter, JacobianWriter, Task
 from robot_ik.robot import Robot
 
 FloatArray = NDArray[np.float64]
@@ -173,7 +173,7 @@ def pair_margins(
     return np.clip(0.5 * d0, floor, margin)
 
 
-class CollisionAvoidanceTask(WriterTask):
+class CollisionAvoidanceTask(Task):
     """Keep pairs of collision geoms at least ``margin`` apart (see the module doc).
 
     Args:
@@ -324,58 +324,101 @@ class CollisionAvoidanceTask(WriterTask):
         reach = rsum + w
         return np.einsum("ij,ij->i", d, d) < reach * reach
 
-    def make_writer(self, robot: Robot, e: FloatArray, J: FloatArray) -> Writer:
+    def write_error(self, robot: Robot, e: FloatArray) -> tuple[float, float]:
+        return self.error_writer(robot, e)()
+
+    def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
+        self.jacobian_writer(robot, J)()
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        """The rows' values: the distances of the near pairs (kept, with each row's
+        slope, for :meth:`jacobian_writer` at the same ``q``)."""
+        sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
-        pairs = self.pairs.tolist()
-        bodies = np.asarray(m.geom_bodyid)[self.pairs].tolist()
-        w, k = self.weight, self.max_active
-        margins = self.margins.tolist()
-        groups = self.groups.tolist()
-        gains = self.penetration_gains.tolist()
-        jac = np.zeros((6, robot.nv))  # rows 0-2 at a's witness point, 3-5 at b's
-        ft = np.zeros((len(pairs), 6))
-        geom_distance, mj_jac, sqrt = mujoco.mj_geomDistance, mujoco.mj_jac, math.sqrt
+        pairs, margins, gains, ft = sc.pairs, sc.margins, sc.gains, sc.ft
+        k, hits, slopes = self.max_active, sc.hits, sc.slopes
+        geom_distance = mujoco.mj_geomDistance
 
         def write() -> tuple[float, float]:
+            w = self.weight  # read live: a new weight needs no new writer
             e[:] = 0.0
-            J[:] = 0.0
-            hits = []
+            found = []
             # Selected candidates are few and near: measure them directly.
             near = self._candidates if self._candidates is not None else self._near(robot)
             for i in near.tolist():
                 ga, gb = pairs[i]
                 dist = geom_distance(m, data, ga, gb, margins[i], ft[i])
                 if dist < margins[i]:
-                    hits.append((dist, i))
-            hits.sort()  # the closest (the penetrating) pairs first
-            for r, (dist, i) in enumerate(hits[:k]):
-                p = ft[i]
+                    found.append((dist, i))
+            found.sort()  # the closest (the penetrating) pairs first
+            hits[:] = found[:k]
+            for r, (dist, i) in enumerate(hits):
                 margin = margins[i]
                 ramp = 0.5 * margin
-                n = _normal(data, self.pairs[i], p, dist, sqrt)
-                mj_jac(m, data, jac[:3], None, p[:3], bodies[i][0])
-                mj_jac(m, data, jac[3:], None, p[3:], bodies[i][1])
                 depth = margin - dist
                 if depth < ramp:  # the quadratic start: a continuous Jacobian at the margin
                     e[r] = w * depth * depth / (2.0 * ramp)
-                    g = -w * depth / ramp
+                    slopes[r] = -w * depth / ramp
                 elif dist >= 0.0:
                     e[r] = w * (depth - 0.5 * ramp)
-                    g = -w
+                    slopes[r] = -w
                 else:  # penetrating: steeper, so that no other task buys a contact
-                    e[r], g = _penetrating_row(w, margin - 0.5 * ramp, -dist, gains[i])
+                    e[r], slopes[r] = _penetrating_row(w, margin - 0.5 * ramp, -dist, gains[i])
+            return 0.0, 0.0
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        """The rows' Jacobians at the witness points of the last :meth:`error_writer`."""
+        sc = self._scratch_for(robot)
+        m, data = robot.model, robot.data
+        bodies, groups, ft, hits, slopes = sc.bodies, sc.groups, sc.ft, sc.hits, sc.slopes
+        jac = np.zeros((6, robot.nv))  # rows 0-2 at a's witness point, 3-5 at b's
+        mj_jac, sqrt = mujoco.mj_jac, math.sqrt
+
+        def write() -> None:
+            J[:] = 0.0
+            for r, (dist, i) in enumerate(hits):
+                p = ft[i]
+                n = _normal(data, self.pairs[i], p, dist, sqrt)
+                mj_jac(m, data, jac[:3], None, p[:3], bodies[i][0])
+                mj_jac(m, data, jac[3:], None, p[3:], bodies[i][1])
                 np.dot(n, jac, out=J[r])
-                J[r] *= g
+                J[r] *= slopes[r]
             cs = self.column_scale
             if cs is not None and hits:
                 if cs.ndim == 1:
                     np.multiply(J, cs, out=J)
                 else:
-                    for r, (_, i) in enumerate(hits[:k]):
+                    for r, (_, i) in enumerate(hits):
                         J[r] *= cs[groups[i]]
-            return 0.0, 0.0
 
         return write
+
+    def _scratch_for(self, robot: Robot) -> _Scratch:
+        """The lists and buffers the two writers share for ``robot`` (made on first use)."""
+        sc: _Scratch | None = self.__dict__.get("_scratch")
+        if sc is None or sc.robot is not robot:
+            sc = _Scratch(robot, self)
+            self.__dict__["_scratch"] = sc
+        return sc
+
+
+class _Scratch:
+    """What a collision task's two writers share for one robot: the pairs as lists,
+    the witness points of every pair, and the rows of the last error (``hits``: the
+    distance and pair of each row; ``slopes``: each row's ``de/dd``)."""
+
+    def __init__(self, robot: Robot, task: CollisionAvoidanceTask) -> None:
+        self.robot = robot
+        self.pairs = task.pairs.tolist()
+        self.bodies = np.asarray(robot.model.geom_bodyid)[task.pairs].tolist()
+        self.margins = task.margins.tolist()
+        self.groups = task.groups.tolist()
+        self.gains = task.penetration_gains.tolist()
+        self.ft = np.zeros((len(self.pairs), 6))
+        self.hits: list[tuple[float, int]] = []
+        self.slopes = [0.0] * task.max_active
 
 
 _PENETRATION_RAMP = 0.005  # [m] a row's slope rises to penetration_gain over this depth

@@ -17,7 +17,9 @@ bone-direction losses of Aberman et al. 2020, "Skeleton-aware networks for deep 
 retargeting"), here as least-squares rows beside the position keypoints.
 
 All segments are one task: every distinct end point's Jacobian is computed once per
-evaluation (an elbow ends the upper arm and starts the forearm).
+evaluation (an elbow ends the upper arm and starts the forearm). The error needs only
+the points' positions; their Jacobians are computed when the solver asks for the
+Jacobian (not on the trial points of a line search).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError
-from robot_ik.ik.tasks import Writer, WriterTask
+from robot_ik.ik.tasks import ErrorWriter, JacobianWriter, Task
 from robot_ik.robot import Robot
 
 FloatArray = NDArray[np.float64]
@@ -39,7 +41,7 @@ Point = tuple[str, Sequence[float] | None]  # a frame and an optional offset in 
 __all__ = ["DirectionTask"]
 
 
-class DirectionTask(WriterTask):
+class DirectionTask(Task):
     """Point each segment's link-to-link direction along a goal direction (see the
     module docstring).
 
@@ -126,35 +128,22 @@ class DirectionTask(WriterTask):
             out |= set(robot.frame_dofs(f))
         return out
 
-    def make_writer(self, robot: Robot, e: FloatArray, J: FloatArray) -> Writer:
-        m, data = robot.model, robot.data
-        frames = [robot.frame(f) for f, _ in self.points]
-        n_pts, nv = len(frames), robot.nv
-        sites = [k for k, fr in enumerate(frames) if fr.kind == "site"]
-        bodies = [k for k, fr in enumerate(frames) if fr.kind != "site"]
-        site_cols, site_ids = np.array(sites, int), np.array([frames[k].id for k in sites], int)
-        body_cols, body_ids = np.array(bodies, int), np.array([frames[k].id for k in bodies], int)
-        offsets = np.array([(0.0, 0.0, 0.0) if o is None else o for _, o in self.points])
-        off_cols = np.flatnonzero(np.any(offsets != 0.0, axis=1))
-        jac_bodies = [fr.body_id for fr in frames]
-        P = np.zeros((n_pts, 3))
-        R = np.zeros((n_pts, 9))
-        JP = np.zeros((n_pts, 3, nv))
+    def write_error(self, robot: Robot, e: FloatArray) -> tuple[float, float]:
+        return self.error_writer(robot, e)()
+
+    def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
+        self.jacobian_writer(robot, J)()
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        sc = self._scratch_for(robot)
+        data = robot.data
+        P, R, n, length, E = sc.P, sc.R, sc.n, sc.length, sc.E
+        site_cols, site_ids, body_cols, body_ids = sc.sites
+        off_cols, offsets = sc.off_cols, sc.offsets
         a, b = self._ends[:, 0], self._ends[:, 1]
-        dJ = np.zeros((len(a), 3, nv))
-        # The weight and the per-segment scales on every row, folded into one factor.
-        row_w = (self.weight * self.scales)[:, None]
-        E = e.reshape(-1, 3)
-        JS = J.reshape(-1, 3, nv)
-        views = np.shares_memory(E, e) and np.shares_memory(JS, J)
-        if not views:  # buffers that do not reshape in place: write through copies
-            E, JS = np.zeros((len(a), 3)), np.zeros((len(a), 3, nv))
-        eye = np.eye(3)
-        mj_jac = mujoco.mj_jac
-        rows = [P[k] for k in range(n_pts)]  # views: no row indexing per call
-        jacs = [JP[k] for k in range(n_pts)]
 
         def write() -> tuple[float, float]:
+            row_w = sc.row_w  # weight and scales, read live
             if len(site_cols):
                 P[site_cols] = data.site_xpos[site_ids]
                 R[site_cols] = data.site_xmat[site_ids]
@@ -165,24 +154,82 @@ class DirectionTask(WriterTask):
                 P[off_cols] += np.einsum(
                     "kij,kj->ki", R[off_cols].reshape(-1, 3, 3), offsets[off_cols]
                 )
-            for k in range(n_pts):
-                mj_jac(m, data, jacs[k], None, rows[k], jac_bodies[k])
             d = P[b] - P[a]
-            length = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-9)
-            n = d / length[:, None]
+            length[:] = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-9)
+            np.divide(d, length[:, None], out=n)
             np.subtract(n, self._goal, out=E)
             np.multiply(E, row_w, out=E)
-            proj = eye - n[:, :, None] * n[:, None, :]
-            proj *= (row_w[:, 0] / length)[:, None, None]
-            np.subtract(JP.take(b, axis=0), JP.take(a, axis=0), out=dJ)
-            np.matmul(proj, dJ, out=JS)
-            off_rows = ~self._active
-            if off_rows.any():
-                E[off_rows] = 0.0
-                JS[off_rows] = 0.0
-            if not views:
-                e[:] = E.reshape(-1)
-                J[:] = JS.reshape(-1, nv)
+            E[~self._active] = 0.0
+            e[:] = E.reshape(-1)
             return 0.0, 0.0
 
         return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        sc = self._scratch_for(robot)
+        m, data, nv = robot.model, robot.data, robot.nv
+        n, length, JP, dJ = sc.n, sc.length, sc.JP, sc.dJ
+        a, b = self._ends[:, 0], self._ends[:, 1]
+        rows = [sc.P[k] for k in range(len(JP))]  # views: no row indexing per call
+        jacs = [JP[k] for k in range(len(JP))]
+        point_bodies = sc.jac_bodies
+        JS = J.reshape(-1, 3, nv)
+        views = np.shares_memory(JS, J)
+        if not views:  # a buffer that does not reshape in place: write through a copy
+            JS = np.zeros((len(a), 3, nv))
+        eye, mj_jac = np.eye(3), mujoco.mj_jac
+
+        def write() -> None:
+            for k, body in enumerate(point_bodies):  # the points of the last error
+                mj_jac(m, data, jacs[k], None, rows[k], body)
+            proj = eye - n[:, :, None] * n[:, None, :]
+            proj *= (sc.row_w[:, 0] / length)[:, None, None]
+            np.subtract(JP.take(b, axis=0), JP.take(a, axis=0), out=dJ)
+            np.matmul(proj, dJ, out=JS)
+            JS[~self._active] = 0.0
+            if not views:
+                J[:] = JS.reshape(-1, nv)
+
+        return write
+
+    def _scratch_for(self, robot: Robot) -> _Scratch:
+        """The buffers the error and Jacobian writers share for ``robot`` (made on first
+        use)."""
+        sc: _Scratch | None = self.__dict__.get("_scratch")
+        if sc is None or sc.robot is not robot:
+            sc = _Scratch(robot, self)
+            self.__dict__["_scratch"] = sc
+        return sc
+
+
+class _Scratch:
+    """What a direction task's two writers share for one robot: the points' positions
+    and Jacobians, the segments' unit directions and lengths, and the index arrays."""
+
+    def __init__(self, robot: Robot, task: DirectionTask) -> None:
+        self.robot, self.task = robot, task
+        frames = [robot.frame(f) for f, _ in task.points]
+        n_pts, n_seg, nv = len(frames), task.num_segments, robot.nv
+        sites = [k for k, fr in enumerate(frames) if fr.kind == "site"]
+        bodies = [k for k, fr in enumerate(frames) if fr.kind != "site"]
+        self.sites = (
+            np.array(sites, int),
+            np.array([frames[k].id for k in sites], int),
+            np.array(bodies, int),
+            np.array([frames[k].id for k in bodies], int),
+        )
+        self.offsets = np.array([(0.0, 0.0, 0.0) if o is None else o for _, o in task.points])
+        self.off_cols = np.flatnonzero(np.any(self.offsets != 0.0, axis=1))
+        self.jac_bodies = [fr.body_id for fr in frames]
+        self.P = np.zeros((n_pts, 3))
+        self.R = np.zeros((n_pts, 9))
+        self.JP = np.zeros((n_pts, 3, nv))
+        self.dJ = np.zeros((n_seg, 3, nv))
+        self.n = np.zeros((n_seg, 3))
+        self.length = np.ones(n_seg)
+        self.E = np.zeros((n_seg, 3))
+
+    @property
+    def row_w(self) -> FloatArray:
+        """``(S, 1)`` the weight and the per-segment scales, folded into one factor."""
+        return (self.task.weight * self.task.scales)[:, None]
