@@ -4,6 +4,7 @@ not floating, and no limb through another (the speed figures are in the benchmar
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ import pytest
 from robot_ik import HumanMotion, Robot, read_bvh
 from robot_ik.retarget import bundled_mapping
 from robot_ik.retarget.calibrate import calibrate
-from robot_ik.retarget.quality import assess
+from robot_ik.retarget.quality import assess, limb_segments
 from robot_ik.retarget.retargeter import Retargeter
 
 WALK = "cmu_02_01_walk.bvh"
@@ -89,3 +90,26 @@ def test_direction_task_brings_the_limbs_along_the_persons(walk: HumanMotion) ->
     with_ = _score("g1", short)
     assert with_["limb_direction"]["mean_deg"] < 0.7 * without["limb_direction"]["mean_deg"]
     assert with_["planted_foot"]["median_mmps"] <= 10.0
+
+
+@pytest.fixture(scope="module")
+def walk_131(mocap_dir: Path) -> HumanMotion:
+    return HumanMotion.from_motion(read_bvh(mocap_dir / "cmu_131_01_walk_3dsmax.bvh"))
+
+
+def test_the_first_frame_sees_every_pair_its_solve_can_reach(walk_131: HumanMotion) -> None:
+    """Regression: the first frame is solved from the reference T-pose to convergence;
+    its collision pairs were those near the T-pose, so the arm came down through the
+    torso unseen (ToddlerBot's hand 18 mm in on frame 0 of this walk)."""
+    q = _score("toddlerbot", walk_131.slice(0, 20))
+    assert q["self_collision"]["frames"] == 0, q["self_collision"]
+
+
+def test_direction_scales_weigh_each_kind_of_segment(walk: HumanMotion) -> None:
+    """``[direction] scales`` reach the task's rows: the trunk's at 0, the others at 1."""
+    robot = Robot.load("g1")
+    mapping = dataclasses.replace(bundled_mapping("g1"), direction_scales={"trunk": 0.0})
+    rt = Retargeter(robot, mapping, calibrate(robot, mapping, walk))
+    assert rt.direction_task is not None
+    kinds = [s.kind for s in limb_segments(mapping, walk.names)]
+    assert rt.direction_task.scales.tolist() == [0.0 if k == "trunk" else 1.0 for k in kinds]

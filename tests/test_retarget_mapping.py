@@ -275,6 +275,12 @@ def test_direction_table() -> None:
         parse_mapping(_with(direction={"weight": -1.0}), path="mini.toml")
     with pytest.raises(ConfigError, match="direction: unknown key 'gain'"):
         parse_mapping(_with(direction={"gain": 1.0}), path="mini.toml")
+    m = parse_mapping(_with(direction={"weight": 1.0, "scales": {"trunk": 2.0}}), path="mini.toml")
+    assert m.direction_scales == {"trunk": 2.0}
+    with pytest.raises(
+        ConfigError, match=r"direction.scales: unknown value 'neck'; valid: upper_arm"
+    ):
+        parse_mapping(_with(direction={"scales": {"neck": 2.0}}), path="mini.toml")
 
 
 def test_bundled_humanoid_mappings_track_limb_directions() -> None:

@@ -65,9 +65,11 @@ the offline Butterworth, ``min_cutoff`` [Hz] and ``beta`` for the live One Euro 
 ``weight``, ``pairs = [[["left_elbow_link"], ["torso_link"]], ...]``: bodies against
 bodies; default pairs from the model), ``[direction]`` (``weight``: of the limb-direction
 task, :class:`~robot_ik.retarget.direction_task.DirectionTask`, on a floating base;
-default 0, none), ``[reference]`` (``q = {joint = value}``: the robot
-pose that corresponds to the human reference pose, default the model's neutral pose;
-``human = "auto" | "first" | "rest"``: the default human reference, see
+default 0, none; ``scales = {kind = factor}``: a factor on the rows of each kind of
+segment, ``upper_arm``, ``forearm``, ``thigh``, ``shank``, ``trunk``), ``[reference]``
+(``q = {joint = value}``: the robot pose that corresponds to the human reference pose,
+default the model's neutral pose; ``human = "auto" | "first" | "rest"``: the default
+human reference, see
 :func:`robot_ik.retarget.calibrate.calibrate`; a rest pose that is not a T-pose is turned
 into one when ``q`` is a T-pose).
 """
@@ -272,6 +274,7 @@ class RetargetMap:
         collision: self-collision avoidance settings.
         direction_weight: weight of the limb-direction task (``[direction] weight``;
             0: none).
+        direction_scales: ``{segment kind: factor}`` on that task's rows (default 1).
         method: IK method name.
         max_iter: IK iterations per frame.
         reference_q: ``{joint: value}`` robot reference pose (over the neutral pose).
@@ -296,6 +299,7 @@ class RetargetMap:
     filter: FilterParams = FilterParams()
     collision: CollisionParams = CollisionParams()
     direction_weight: float = 0.0
+    direction_scales: dict[str, float] = field(default_factory=dict)
     method: str = "dls"
     max_iter: int = 4
     reference_q: dict[str, float] = field(default_factory=dict)
@@ -391,6 +395,7 @@ def parse_mapping(data: MappingABC[str, Any], *, path: str = "<string>") -> Reta
     posture = _parse_posture(top.at("posture"), data.get("posture", {}))
     method, max_iter = _parse_ik(top.at("ik"), data.get("ik", {}))
     reference = _parse_reference(top.at("reference"), data.get("reference", {}))
+    direction = _parse_direction(top.at("direction"), data.get("direction", {}))
     return RetargetMap(
         robot=top.at("robot").text(data.get("robot")),
         source=source,
@@ -407,7 +412,8 @@ def parse_mapping(data: MappingABC[str, Any], *, path: str = "<string>") -> Reta
         velocity_limit=_parse_limits(top.at("limits"), data.get("limits", {})),
         filter=_parse_filter(top.at("filter"), data.get("filter", {})),
         collision=_parse_collision(top.at("collision"), data.get("collision", {})),
-        direction_weight=_parse_direction(top.at("direction"), data.get("direction", {})),
+        direction_weight=direction.weight,
+        direction_scales=direction.scales,
         method=method,
         max_iter=max_iter,
         reference_q=reference.q,
@@ -680,11 +686,27 @@ def _parse_collision(at: Fields, raw: Any) -> CollisionParams:
     )
 
 
-def _parse_direction(at: Fields, raw: Any) -> float:
-    """``[direction]``: ``weight`` (>= 0) of the limb-direction task."""
+# The kinds of limb segment (robot_ik.retarget.quality.limb_segments) a scale may name.
+SEGMENT_KINDS: tuple[str, ...] = ("upper_arm", "forearm", "thigh", "shank", "trunk")
+
+
+class _Direction(NamedTuple):
+    """The ``[direction]`` table: the limb-direction task's weight and scales."""
+
+    weight: float
+    scales: dict[str, float]
+
+
+def _parse_direction(at: Fields, raw: Any) -> _Direction:
+    """``[direction]``: ``weight`` (>= 0) of the limb-direction task and ``scales =
+    {kind = factor}`` (>= 0) per kind of segment."""
     t = at.table(raw)
-    at.unknown_keys(t, ("weight",))
-    return at.at("weight").num(t.get("weight", 0.0))
+    at.unknown_keys(t, ("weight", "scales"))
+    s_at = at.at("scales")
+    scales = {}
+    for kind, v in s_at.table(t.get("scales", {})).items():
+        scales[s_at.choice(kind, SEGMENT_KINDS)] = s_at.at(str(kind)).num(v)
+    return _Direction(weight=at.at("weight").num(t.get("weight", 0.0)), scales=scales)
 
 
 def _parse_pairs(at: Fields, raw: Any) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:

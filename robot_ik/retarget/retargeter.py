@@ -460,17 +460,18 @@ class Retargeter:
         if w == 0.0 or not cal.floating:
             return None
         names = cal.capture_names
-        ends, cols = [], []
+        ends, cols, scales = [], [], []
         for seg in limb_segments(self.mapping, names):
             if keypoints is not None and not set(seg.robot) <= set(keypoints):
                 continue
             kps = [self.mapping.keypoint(n) for n in seg.robot]
             ends.append(((kps[0].frame, kps[0].offset), (kps[1].frame, kps[1].offset)))
             cols.append((names.index(seg.human[0]), names.index(seg.human[1])))
+            scales.append(self.mapping.direction_scales.get(seg.kind, 1.0))
         if not ends:
             return None
         self._dir_cols = np.array(cols, dtype=int)
-        return DirectionTask(ends, weight=w)
+        return DirectionTask(ends, weight=w, scales=scales)
 
     def _human_directions(self, pos: FloatArray) -> FloatArray:
         """``(..., S, 3)`` the person's segment directions in the robot's world from
@@ -855,7 +856,9 @@ class Retargeter:
             q0 = self._q
         if self.collision_task is not None:
             robot.set_q(q0)
-            self.collision_task.select(robot, reach=0.05 if first else 0.03)
+            # The first frame is solved from the reference pose to convergence, as far
+            # as a T-pose's arm travels to the person's sides: every pair within 1 m.
+            self.collision_task.select(robot, reach=1.0 if first else 0.03)
             self.collision_task.column_scale = self._collision_columns(dt)
         q, converged = self._solve(q0, 100 if first else self.max_iter)
         if not converged:
