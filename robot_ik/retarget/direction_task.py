@@ -146,11 +146,13 @@ class DirectionTask(Task):
             row_w = sc.row_w  # weight and scales, read live
             if len(site_cols):
                 P[site_cols] = data.site_xpos[site_ids]
-                R[site_cols] = data.site_xmat[site_ids]
             if len(body_cols):
                 P[body_cols] = data.xpos[body_ids]
-                R[body_cols] = data.xmat[body_ids]
-            if len(off_cols):
+            if len(off_cols):  # points off their frames' origins: their frames' axes too
+                if len(site_cols):
+                    R[site_cols] = data.site_xmat[site_ids]
+                if len(body_cols):
+                    R[body_cols] = data.xmat[body_ids]
                 P[off_cols] += np.einsum(
                     "kij,kj->ki", R[off_cols].reshape(-1, 3, 3), offsets[off_cols]
                 )
