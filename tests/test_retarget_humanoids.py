@@ -71,12 +71,13 @@ def test_hop_keeps_planted_legs_apart(mocap_dir: Path, robot_name: str) -> None:
     assert q["floor"]["frames_below"] == 0
 
 
-def test_default_tracks_the_persons_limb_directions(walk: HumanMotion) -> None:
+@pytest.mark.parametrize("robot_name", ["g1", "toddlerbot"])
+def test_default_tracks_the_persons_limb_directions(walk: HumanMotion, robot_name: str) -> None:
     """Regression: with position targets alone (the default before the bundled mappings
     set ``[direction] weight``) the G1's limbs were 5.4° off the person's on this walk
-    on average; the limb-direction task brings them under 3° with the feet still planted
-    and the limbs apart."""
-    q = _score("g1", walk)
+    on average and the ToddlerBot's 8.7°; the limb-direction task brings both under 3°
+    with the feet still planted and the limbs apart."""
+    q = _score(robot_name, walk)
     assert q["limb_direction"]["mean_deg"] <= 3.0, q["limb_direction"]
     assert q["planted_foot"]["median_mmps"] <= 10.0
     assert q["self_collision"]["frames"] <= 0.01 * q["frames"]
