@@ -4,6 +4,7 @@ not floating, and no limb through another (the speed figures are in the benchmar
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -11,8 +12,8 @@ import pytest
 from robot_ik import HumanMotion, Robot, read_bvh
 from robot_ik.retarget import bundled_mapping
 from robot_ik.retarget.calibrate import calibrate
-from robot_ik.retarget.quality import assess
-from robot_ik.retarget.retargeter import DIRECTION_WEIGHT, Retargeter
+from robot_ik.retarget.quality import assess, limb_segments
+from robot_ik.retarget.retargeter import Retargeter
 
 WALK = "cmu_02_01_walk.bvh"
 
@@ -70,11 +71,46 @@ def test_hop_keeps_planted_legs_apart(mocap_dir: Path, robot_name: str) -> None:
     assert q["floor"]["frames_below"] == 0
 
 
+@pytest.mark.parametrize("robot_name", ["g1", "toddlerbot"])
+def test_default_tracks_the_persons_limb_directions(walk: HumanMotion, robot_name: str) -> None:
+    """Regression: with position targets alone (the default before the bundled mappings
+    set ``[direction] weight``) the G1's limbs were 5.4° off the person's on this walk
+    on average and the ToddlerBot's 8.7°; the limb-direction task brings both under 3°
+    with the feet still planted and the limbs apart."""
+    q = _score(robot_name, walk)
+    assert q["limb_direction"]["mean_deg"] <= 3.0, q["limb_direction"]
+    assert q["planted_foot"]["median_mmps"] <= 10.0
+    assert q["self_collision"]["frames"] <= 0.01 * q["frames"]
+
+
 def test_direction_task_brings_the_limbs_along_the_persons(walk: HumanMotion) -> None:
     """The limb-direction task lowers the yardstick's limb-direction error on the G1
     against positions alone, with the feet still planted."""
     short = walk.slice(0, 150)
-    without = _score("g1", short)
-    with_ = _score("g1", short, direction_weight=DIRECTION_WEIGHT)
-    assert with_["limb_direction"]["mean_deg"] < 0.9 * without["limb_direction"]["mean_deg"]
+    without = _score("g1", short, direction_weight=0.0)
+    with_ = _score("g1", short)
+    assert with_["limb_direction"]["mean_deg"] < 0.7 * without["limb_direction"]["mean_deg"]
     assert with_["planted_foot"]["median_mmps"] <= 10.0
+
+
+@pytest.fixture(scope="module")
+def walk_131(mocap_dir: Path) -> HumanMotion:
+    return HumanMotion.from_motion(read_bvh(mocap_dir / "cmu_131_01_walk_3dsmax.bvh"))
+
+
+def test_the_first_frame_sees_every_pair_its_solve_can_reach(walk_131: HumanMotion) -> None:
+    """Regression: the first frame is solved from the reference T-pose to convergence;
+    its collision pairs were those near the T-pose, so the arm came down through the
+    torso unseen (ToddlerBot's hand 18 mm in on frame 0 of this walk)."""
+    q = _score("toddlerbot", walk_131.slice(0, 20))
+    assert q["self_collision"]["frames"] == 0, q["self_collision"]
+
+
+def test_direction_scales_weigh_each_kind_of_segment(walk: HumanMotion) -> None:
+    """``[direction] scales`` reach the task's rows: the trunk's at 0, the others at 1."""
+    robot = Robot.load("g1")
+    mapping = dataclasses.replace(bundled_mapping("g1"), direction_scales={"trunk": 0.0})
+    rt = Retargeter(robot, mapping, calibrate(robot, mapping, walk))
+    assert rt.direction_task is not None
+    kinds = [s.kind for s in limb_segments(mapping, walk.names)]
+    assert rt.direction_task.scales.tolist() == [0.0 if k == "trunk" else 1.0 for k in kinds]

@@ -82,7 +82,6 @@ FilterMode = Literal["auto", "none", "butterworth", "one_euro"]
 FILTER_MODES = ("auto", "none", "butterworth", "one_euro")
 
 __all__ = [
-    "DIRECTION_WEIGHT",
     "FILTER_MODES",
     "RetargetReport",
     "RetargetResult",
@@ -246,13 +245,11 @@ def foot_length(robot: Robot, frame: str) -> float | None:
 
 
 _FREEZE_TIME = 0.1  # [s] a held leg fades out of the collision avoidance over this
-# A weight of the limb-direction rows (each ≈ weight × angle [rad]) beside the
-# keypoints' position rows (weight × error [m]); see the ``direction_weight`` option.
-DIRECTION_WEIGHT = 0.3
 # Margin of the pairs on one leg (an ankle against its hip in a deep squat), as a
 # fraction of the mapping's: enough to stop a contact, too small to hold a bent knee.
 _SAME_LEG_MARGIN = 0.25
 _LEG_PENETRATION_GAIN = 40.0  # slope of a leg pair's row 5 mm into contact (see _collision_task)
+_ARM_PENETRATION_GAIN = 5.0  # the same for the other pairs (an arm against anything)
 
 
 class Retargeter:
@@ -305,11 +302,9 @@ class Retargeter:
             (:class:`~robot_ik.retarget.direction_task.DirectionTask`: the robot's
             upper arms, forearms, thighs, shanks and trunk along the person's, the
             segments of :func:`~robot_ik.retarget.quality.limb_segments`), on a
-            floating-base robot; 0 (the default): none. ``DIRECTION_WEIGHT`` is the
-            weight measured in benchmarks/retarget_bench.py: it lowers the limb-direction
-            error of the G1 and ToddlerBot by a quarter to a half; on op3, whose short
-            arms their position keypoints and its broad hips hold 20-30° off the
-            person's, it pulls an elbow into a leg.
+            floating-base robot; default: the mapping's ``[direction] weight``; 0: none.
+            The bundled humanoid mappings set it (benchmarks/retarget_bench.py has the
+            figures with and without it).
 
     Raises:
         InputError: an unknown method or filter, or a calibration of another robot.
@@ -336,7 +331,7 @@ class Retargeter:
         settle_tol: float = 1e-2,
         keypoints: Collection[str] | None = None,
         extra_tasks: Sequence[Task] = (),
-        direction_weight: float = 0.0,
+        direction_weight: float | None = None,
     ) -> None:
         if calibration.robot != robot.name or len(calibration.parent) != len(mapping.keypoints):
             raise InputError(
@@ -367,7 +362,9 @@ class Retargeter:
                 mapping.keypoint(name)  # an unknown name raises, listing the mapping's names
             self.contacts_enabled &= all(f.frame in keypoints for f in mapping.feet)
         self._build_keypoint_tasks(keypoints)
-        self.direction_task = self._direction_task(keypoints, direction_weight)
+        self.direction_task = self._direction_task(
+            keypoints, mapping.direction_weight if direction_weight is None else direction_weight
+        )
         self._setup_legs()
         self._build_problem(extra_tasks, collisions)
         self._balance = None
@@ -463,17 +460,18 @@ class Retargeter:
         if w == 0.0 or not cal.floating:
             return None
         names = cal.capture_names
-        ends, cols = [], []
+        ends, cols, scales = [], [], []
         for seg in limb_segments(self.mapping, names):
             if keypoints is not None and not set(seg.robot) <= set(keypoints):
                 continue
             kps = [self.mapping.keypoint(n) for n in seg.robot]
             ends.append(((kps[0].frame, kps[0].offset), (kps[1].frame, kps[1].offset)))
             cols.append((names.index(seg.human[0]), names.index(seg.human[1])))
+            scales.append(self.mapping.direction_scales.get(seg.kind, 1.0))
         if not ends:
             return None
         self._dir_cols = np.array(cols, dtype=int)
-        return DirectionTask(ends, weight=w)
+        return DirectionTask(ends, weight=w, scales=scales)
 
     def _human_directions(self, pos: FloatArray) -> FloatArray:
         """``(..., S, 3)`` the person's segment directions in the robot's world from
@@ -561,6 +559,8 @@ class Retargeter:
         by_col = {k: t for k, t in (*self._pose_tasks, *self._pos_tasks)}
         # Replanting corrects slips up to 5 mm (the task's error is weighted).
         self._replant_reach2 = (0.005 * max(mapping.contact.weight, 1.0)) ** 2
+        # ... and leaves a sole within 0.01 mm of its pin as it is (no kinematics spent).
+        self._replant_done2 = (1e-5 * max(mapping.contact.weight, 1.0)) ** 2
         # Each sole's own task, with its own buffers, for replanting (:meth:`_replant`).
         self._sole_writers: list[tuple[Callable[[], object], FloatArray, FloatArray] | None] = []
         for f in mapping.feet:
@@ -643,7 +643,7 @@ class Retargeter:
         groups = [self._pair_group(p) for p in pairs]
         # Leg pairs stop harder past contact (two planted legs in each other stay so);
         # an arm's rows stay gentler, so that a step swinging it past the body is kept.
-        gains = [_LEG_PENETRATION_GAIN if g else 5.0 for g in groups]
+        gains = [_LEG_PENETRATION_GAIN if g else _ARM_PENETRATION_GAIN for g in groups]
         return CollisionAvoidanceTask(
             pairs, margin=margins, weight=cp.weight, groups=groups, penetration_gain=gains
         )
@@ -856,7 +856,9 @@ class Retargeter:
             q0 = self._q
         if self.collision_task is not None:
             robot.set_q(q0)
-            self.collision_task.select(robot, reach=0.05 if first else 0.03)
+            # The first frame is solved from the reference pose to convergence, as far
+            # as a T-pose's arm travels to the person's sides: every pair within 1 m.
+            self.collision_task.select(robot, reach=1.0 if first else 0.03)
             self.collision_task.column_scale = self._collision_columns(dt)
         q, converged = self._solve(q0, 100 if first else self.max_iter)
         if not converged:
@@ -944,6 +946,7 @@ class Retargeter:
         robot = self.robot
         lim_q = np.full(robot.nq, np.inf)  # the speed bound per qpos entry [rad]
         lim_q[self._scalar_q] = lim
+        synced = False  # robot.data at q
         for i, held in enumerate(self._contact):
             sole = self._sole_writers[i]
             cols = self._leg_dofs[i]
@@ -955,11 +958,16 @@ class Retargeter:
             if q_prev is not None:  # inside the joint speed bound too
                 lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
                 hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
-            robot.set_q(q)
+            if not synced:
+                robot.set_q(q)
+                synced = True
             write()
             e = e_buf.copy()
-            if float(e @ e) > self._replant_reach2:
-                continue  # a large slip is a real conflict (a leg in the way): leave it
+            slip2 = float(e @ e)
+            # A large slip is a real conflict (a leg in the way): leave it; a sole
+            # already on its pin needs nothing.
+            if slip2 > self._replant_reach2 or slip2 <= self._replant_done2:
+                continue
             for _ in range(iterations):
                 J = J_buf[:, cols]
                 H = J.T @ J
@@ -968,9 +976,11 @@ class Retargeter:
                 trial = q.copy()
                 trial[qi] = np.minimum(np.maximum(q[qi] - step, lo), hi)
                 robot.set_q(trial)
+                synced = False
                 write()  # e_buf, J_buf now at the trial
                 if float(e_buf @ e_buf) >= float(e @ e):
                     break  # keep only steps that bring the sole closer to its pin
+                synced = True
                 q[:] = trial
                 e = e_buf.copy()
 
