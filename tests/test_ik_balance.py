@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
@@ -258,6 +258,7 @@ def test_sole_tilt_jacobian_matches_finite_differences(op3: Robot) -> None:
 
 @settings(max_examples=8, deadline=None)
 @given(pitch=st.floats(-0.25, 0.25), roll=st.floats(-0.2, 0.2))
+@example(pitch=-0.25, roll=0.125)  # found by hypothesis: a 1.2 degree tilt was left
 def test_a_planted_sole_is_laid_flat_and_stays_put(op3: Robot, pitch: float, roll: float) -> None:
     """A planted foot tilted by its ankle (as an IK trading the sole against the legs'
     keypoints leaves it) comes out flat on the floor, where it was."""

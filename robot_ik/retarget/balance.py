@@ -235,6 +235,11 @@ class BalanceHook:
             dq = balance_step(J, e, A, b, lower=lower, upper=upper, cost=self.cost)
             if len(b) and float((A @ dq - b).max()) > 1e-4:
                 dq = self._closest_step(J, e, A, b, lower, upper)
+                moved = self._backtrack(problem, q, dq, (poly, shift, margin), flat, merit=(e, b))
+                if moved is q:
+                    break  # no step lowers the merit: as close as it gets
+                q = moved
+                continue
             q = robot.clip_to_limits(robot.integrate(q, dq))
         robot.forward(q)
         return q
@@ -257,6 +262,39 @@ class BalanceHook:
         er = np.concatenate([e, -REACH_WEIGHT * b[out]])
         empty = np.zeros((0, J.shape[1]))
         return balance_step(Jr, er, empty, np.zeros(0), lower=lower, upper=upper, cost=self.cost)
+
+    def _backtrack(
+        self,
+        problem: IKProblem,
+        q: FloatArray,
+        dq: FloatArray,
+        com: tuple[SupportPolygon | None, FloatArray, float],
+        flat: list[int],
+        *,
+        merit: tuple[FloatArray, FloatArray],
+    ) -> FloatArray:
+        """``q ⊕ t·dq`` for the longest ``t`` in 1, ½, ¼, ... that lowers the merit
+        ``‖e‖² + ‖CoM violation · REACH_WEIGHT‖²`` of :meth:`_closest_step`'s problem (its
+        rows are linear only near ``q``: a full step can overshoot the polygon and tip the
+        planted soles, and the next closest step then swings back). ``q`` itself when no
+        step lowers it."""
+        robot = self.robot
+
+        def value(e: FloatArray, b: FloatArray) -> float:
+            v = np.minimum(b, 0.0)
+            return float(e @ e) + REACH_WEIGHT**2 * float(v @ v)
+
+        best = value(*merit)
+        t = 1.0
+        for _ in range(6):
+            trial = robot.clip_to_limits(robot.integrate(q, t * dq))
+            _A, b = self._com_rows(trial, *com)
+            e_f, _J = self._flat_rows(flat)
+            e, _ = problem.evaluate(trial)
+            if value(np.concatenate([e, FLAT_WEIGHT * e_f]), b) < best:
+                return trial
+            t *= 0.5
+        return q
 
     def _com_rows(
         self, q: FloatArray, poly: SupportPolygon | None, shift: FloatArray, margin: float
