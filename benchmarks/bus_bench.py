@@ -54,6 +54,7 @@ import select
 import statistics
 import termios
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -118,9 +119,24 @@ def percentile(xs: list[float], p: float) -> float:
     return s[min(len(s) - 1, round(p / 100 * (len(s) - 1)))]
 
 
+def process_cpu_s(pid: int | None) -> float:
+    """User + system CPU time [s] of process ``pid`` so far (``/proc``; 0 elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def loop_once(bus: ServoBus, k: int) -> None:
+    """The loop as two calls: sync write the goals, then sync read the positions."""
     bus.sync_write_positions({i: 2048 + (k % 50) for i in IDS})
     bus.sync_read_positions(IDS)
+
+
+def loop_write_read(bus: ServoBus, k: int) -> None:
+    """The loop as one call (both packets in one write, one wait for the replies)."""
+    bus.sync_write_read_positions({i: 2048 + (k % 50) for i in IDS}, IDS)
 
 
 def raw_sdk(protocol: str, path: str, sim: SimBus, loops: int) -> dict[str, Any]:
@@ -222,12 +238,15 @@ def loop_templates(protocol: str) -> tuple[Register, SyncWriteTemplate, SyncRead
     return goal, write, read
 
 
-def io_floor(protocol: str, path: str, loops: int) -> dict[str, Any]:
+def io_floor(protocol: str, path: str, loops: int, *, combined: bool) -> dict[str, Any]:
     """The loop's system calls alone, from a bare loop on the port: the bus's packets
-    (made once), write, ``tcflush``, write, ``select`` (VMIN at the reply size) and
-    ``read``, nothing else: what any client of this I/O pattern pays."""
+    (made once), ``write`` (both packets at once when ``combined``, else the Sync
+    Write and then the Sync Read), ``select`` (VMIN at the reply size) and ``read``,
+    nothing else: what any client of this I/O pattern pays."""
     _, write, read = loop_templates(protocol)
-    packet = write.packet([2048] * len(IDS))
+    packets = [write.packet([2048] * len(IDS)), read.request]
+    if combined:
+        packets = [b"".join(packets)]
     with serial.Serial(path, BAUD, timeout=0) as ser:
         fd = ser.fd
         attrs = termios.tcgetattr(fd)
@@ -235,9 +254,8 @@ def io_floor(protocol: str, path: str, loops: int) -> dict[str, Any]:
         termios.tcsetattr(fd, termios.TCSANOW, attrs)
 
         def once() -> bool:
-            os.write(fd, packet)
-            termios.tcflush(fd, termios.TCIFLUSH)
-            os.write(fd, read.request)
+            for packet in packets:
+                os.write(fd, packet)
             got = b""
             while len(got) < read.reply_size and select.select([fd], [], [], 0.005)[0]:
                 got += os.read(fd, 4096)
@@ -302,25 +320,29 @@ def fresh_starts(protocol: str, starts: int) -> dict[str, Any]:
             "first_write_p50_ms": statistics.median(firsts) * 1e3}  # fmt: skip
 
 
-def steady_loop(bus: ServoBus, loops: int) -> dict[str, Any]:
-    """Rate, loop times and client CPU of ``loops`` loops on a healthy bus."""
+def steady_loop(
+    bus: ServoBus, loops: int, *, loop: Callable[[ServoBus, int], None], emulator: int | None
+) -> dict[str, Any]:
+    """Rate, loop times and client CPU of ``loops`` ``loop`` calls on a healthy bus; the
+    emulator's (process ``emulator``) CPU beside it, not counted in the client's."""
     for k in range(100):  # warm up
         try:
-            loop_once(bus, k)
+            loop(bus, k)
         except BusError:
             pass
     times = []
-    failed = 0
-    cpu0, t0 = cpu_times(), time.perf_counter()
+    failed, retries = 0, bus.stats.retries
+    cpu0, sim0, t0 = cpu_times(), process_cpu_s(emulator), time.perf_counter()
     for k in range(loops):
         a = time.perf_counter()
         try:
-            loop_once(bus, k)
+            loop(bus, k)
         except BusError:
             failed += 1
         times.append(time.perf_counter() - a)
     wall = time.perf_counter() - t0
     return {
+        "emulator_cpu_us_per_loop": 1e6 * (process_cpu_s(emulator) - sim0) / loops,
         "loops": loops,
         "rate_hz": loops / wall,
         "p50_ms": statistics.median(times) * 1e3,
@@ -328,7 +350,7 @@ def steady_loop(bus: ServoBus, loops: int) -> dict[str, Any]:
         "max_ms": max(times) * 1e3,
         "loops_over_5ms": sum(t > 0.005 for t in times),  # the machine's hiccups
         **cpu_figures(cpu0, wall, loops),
-        "retries_during_run": bus.stats.retries,
+        "retries_during_run": bus.stats.retries - retries,
         "failed_loops": failed,
         "learned_timeout_margin_ms": bus.reply_timer.margin * 1e3,
         "reply_lateness_ms": {"smoothed": (bus.reply_timer.smoothed or 0.0) * 1e3,
@@ -344,7 +366,7 @@ def after_drops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, Any]:
         r0 = bus.stats.retries
         a = time.perf_counter()
         try:
-            loop_once(bus, k)
+            loop_write_read(bus, k)
         except BusError:
             pass
         dt = time.perf_counter() - a
@@ -370,7 +392,7 @@ def lost_loops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, int]:
         failures = 0
         for k in range(200):
             try:
-                loop_once(bus, k)
+                loop_write_read(bus, k)
             except BusError:
                 failures += 1
         bus.retry_policy = saved
@@ -411,22 +433,27 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
         with bus:
             bus.scan(IDS)
             bus.set_torque(IDS, True)
-            out.update(steady_loop(bus, loops))
+            out.update(steady_loop(bus, loops, loop=loop_write_read, emulator=sim.pid))
+            out["separate_calls"] = steady_loop(bus, loops, loop=loop_once, emulator=sim.pid)
             out["ratio_to_wire_limit"] = out["rate_hz"] / out["wire_limit_hz"]
             out["dropped_reply_loop_ms"] = after_drops(bus, sim, per_loop)
             out["lost_loops_of_200_drop_1_in_5"] = lost_loops(bus, sim, per_loop)
             out["sdk_default_timeout_dropped_reply_ms"] = sdk_timeout_drop(bus, sim)
         out["plain_sdk"] = raw_sdk(protocol, sim.path, sim, loops // 2)
         out["rustypot"] = rustypot_loop(protocol, sim.path, loops)
-        out["io_floor"] = io_floor(protocol, sim.path, loops)
+        out["io_floor"] = io_floor(protocol, sim.path, loops, combined=True)
+        out["separate_calls"]["io_floor"] = io_floor(protocol, sim.path, loops, combined=False)
     out["cpu_breakdown_us_per_loop"] = cpu_breakdown(out, out["io_floor"], protocol)
+    sep = out["separate_calls"]
+    sep["cpu_breakdown_us_per_loop"] = cpu_breakdown(sep, sep["io_floor"], protocol)
     out["turnaround_us_p50"] = 1e3 * (out["p50_ms"] - out["wire_limit_ms"])
     out["fresh_starts"] = fresh_starts(protocol, 10)
     rust = out["rustypot"]
     if rust is not None:
-        out["cpu_per_loop_vs_rustypot"] = (
-            out["client_cpu_us_per_loop"] / rust["client_cpu_us_per_loop"]
-        )
+        for figures in (out, sep):
+            figures["cpu_per_loop_vs_rustypot"] = (
+                figures["client_cpu_us_per_loop"] / rust["client_cpu_us_per_loop"]
+            )
         out["rustypot"]["turnaround_us_p50"] = 1e3 * (rust["p50_ms"] - out["wire_limit_ms"])
     return out
 
@@ -461,6 +488,15 @@ def report(run: dict[str, Any]) -> None:
         parts = ", ".join(f"{k} {v:.0f}" for k, v in r["cpu_breakdown_us_per_loop"].items())
         print(
             f"{'CPU parts':>9}: {parts} us/loop; I/O floor alone {r['io_floor']['rate_hz']:.0f} Hz"
+        )
+        sep = r["separate_calls"]
+        parts = ", ".join(f"{k} {v:.0f}" for k, v in sep["cpu_breakdown_us_per_loop"].items())
+        print(f"{'2 calls':>9}: {sep['rate_hz']:7.0f} Hz, CPU {cpu_text(sep)}, "
+              f"{sep['context_switches_per_loop']:.1f} switches/loop, retries "
+              f"{sep['retries_during_run']}; {parts} us/loop")  # fmt: skip
+        print(
+            f"{'emulator':>9}: {r['emulator_cpu_us_per_loop']:.0f} us/loop (one call), "
+            f"{sep['emulator_cpu_us_per_loop']:.0f} (two calls), not in the client's"
         )
         raw = r["plain_sdk"]
         print(f"{'plain SDK':>9}: {raw['rate_hz']:7.0f} Hz, p99 {raw['p99_ms']:.2f} ms, "

@@ -512,18 +512,89 @@ class ServoBus(ABC):
             else:
                 if out is not None:
                     return out
+        return self._transact(plan.read_what, lambda: self._read_retry(plan), first=first)
+
+    def _read_retry(self, plan: Plan) -> dict[int, int]:
+        """One try of the sync read of ``plan`` after the first (fast path, else the SDK)."""
+        out = None if plan.fast is None else self._fast_sync_read(plan, retry=True)
+        if out is not None:
+            return out
         reg, id_list = plan.register, plan.ids
-        what = plan.read_what
+        self._arm_timeout(4 + len(id_list), len(id_list))
+        data, result = self._sdk_sync_read(reg.address, reg.size, id_list)
+        return self._sync_read_values(plan, data, result, plan.read_what)
+
+    def write_read(
+        self,
+        write_register: str,
+        values: Mapping[int, int],
+        read_register: str,
+        ids: Iterable[int],
+    ) -> dict[int, int]:
+        """Sync write ``values`` (``{id: value}``) to ``write_register`` and sync read
+        ``read_register`` of ``ids``: a control loop's tick as one transaction.
+
+        On the fast path both packets go out in one ``write`` (the Sync Write has
+        no reply; the servos take the Sync Read right behind it) and the replies
+        come in one wait. A failed try is retried whole (a goal written twice is
+        the same goal). Without a fast path: :meth:`write`, then :meth:`read`.
+
+        Returns:
+            ``{id: value}`` of ``read_register``.
+
+        Raises:
+            InputError: a value outside the register's range, a read-only or
+                EEPROM register (nothing is sent).
+            BusTimeout, BusCorruptPacket: after the retries.
+            ServoHardwareError: a servo flags a hardware error.
+        """
+        wplan, ints, wire = self._sync_write_args(write_register, values)
+        rplan = self.plan(read_register, ids)
+        first: BaseException | None = None
+        if wplan.fast is not None and rplan.fast is not None and self._open:
+            try:
+                out = None if self._needs_reopen else self._fast_write_read(wplan, wire, rplan)
+            except (_Failure, OSError, termios.error) as exc:
+                first = exc  # the first try: _transact counts it and retries
+            else:
+                if out is not None:
+                    return out
+        if first is None:  # no fast path now: the two transactions
+            self._sync_write(wplan, ints, wire)
+            return self.read(read_register, rplan.ids)
 
         def go() -> dict[int, int]:
-            out = None if plan.fast is None else self._fast_sync_read(plan, retry=True)
+            out = self._fast_write_read(wplan, wire, rplan, retry=True)
             if out is not None:
                 return out
-            self._arm_timeout(4 + len(id_list), len(id_list))
-            data, result = self._sdk_sync_read(reg.address, reg.size, id_list)
-            return self._sync_read_values(plan, data, result, what)
+            self._sync_write(wplan, ints, wire)
+            return self._read_retry(rplan)
 
-        return self._transact(what, go, first=first)
+        return self._transact(f"sync write {wplan.label}, {rplan.read_what}", go, first=first)
+
+    def _sync_write_args(
+        self, register: str, values: Mapping[int, int]
+    ) -> tuple[Plan, list[int], list[int]]:
+        """The plan, values and wire values of a sync write of ``values`` to a RAM
+        register, every value checked (nothing is sent)."""
+        plan = self.plan(register, values)
+        reg = plan.register
+        if reg.access != "RW" or reg.area is not Area.RAM:
+            raise InputError(
+                f"register {register} cannot be sync written in a control loop: "
+                f"{'read-only' if reg.access != 'RW' else 'EEPROM'}; a writable RAM "
+                "register (Goal_Position, ...) can"
+            )
+        ints = [int(values[sid]) for sid in plan.ids]
+        return plan, ints, reg.to_wire(ints)
+
+    def _fast_write_read(
+        self, wplan: Plan, wire: list[int], rplan: Plan, *, retry: bool = False
+    ) -> dict[int, int] | None:
+        """One try of :meth:`write_read` on a subclass's fast path (the sync write of
+        ``wire`` and the sync read of ``rplan`` in one exchange); None: no fast path
+        now (no try made). As :meth:`_fast_sync_read` otherwise."""
+        return None
 
     def _sync_read_values(
         self, plan: Plan, data: Replies, result: int, what: str
@@ -654,6 +725,13 @@ class ServoBus(ABC):
     def sync_write_positions(self, goals: Mapping[int, int]) -> None:
         """Sync write ``Goal_Position`` [ticks]: ``{id: ticks}``."""
         self.write("Goal_Position", goals, sync=True)
+
+    def sync_write_read_positions(
+        self, goals: Mapping[int, int], ids: Iterable[int]
+    ) -> dict[int, int]:
+        """Sync write ``Goal_Position`` [ticks] (``{id: ticks}``) and read
+        ``Present_Position`` of ``ids`` [ticks] in one transaction (:meth:`write_read`)."""
+        return self.write_read("Goal_Position", goals, "Present_Position", ids)
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         """Enable or disable torque on ``ids`` (one write with reply per servo)."""

@@ -96,9 +96,10 @@ class DynamixelBus(SdkPortBus):
     def _use_fast(self, ids: list[int]) -> bool:
         if self.fast_sync_read is not None:
             return self.fast_sync_read
-        key = frozenset(ids)
-        if key in self._no_fast or key in self._fast_failed:
-            return False
+        if self._no_fast or self._fast_failed:  # a set of ids only when there is one to find
+            key = frozenset(ids)
+            if key in self._no_fast or key in self._fast_failed:
+                return False
         return all(self.model_of(i).fast_sync_read for i in ids)
 
     def _sdk_sync_read(self, address: int, size: int, ids: list[int]) -> tuple[Replies, int]:
@@ -112,7 +113,7 @@ class DynamixelBus(SdkPortBus):
         return self._use_fast(ids)
 
     def _fast_read_answered(self, ids: list[int], ok: bool) -> None:
-        if self.fast_sync_read is None:
+        if self.fast_sync_read is None and not (ok and not self._fast_strikes):
             self._learn_fast(frozenset(ids), True, ok)
 
     def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:

@@ -15,7 +15,8 @@ class JointBus:
     """Radians on top of a :class:`ServoBus`: the calibration layer's guard on commands.
 
     Also satisfies the joint-space bus protocol of the teleoperation loop
-    (``joint_names``, ``read_positions``, ``write_goals``, ``set_torque``).
+    (``joint_names``, ``read_positions``, ``write_goals``, ``set_torque``, and
+    ``write_read``, the tick's write and read in one transaction).
 
     Args:
         bus: an open bus.
@@ -57,14 +58,30 @@ class JointBus:
             InputError: wrong length.
             CommandOutOfRange: a value outside its range; nothing is sent.
         """
+        self.bus.sync_write_positions(self._goal_ticks(q, "write_goals"))
+
+    def write_read(self, q: np.ndarray) -> np.ndarray:
+        """Goal angles [rad] written and present angles [rad] read back, both in
+        :attr:`joint_names` order, in one bus transaction
+        (:meth:`ServoBus.sync_write_read_positions`).
+
+        Raises:
+            InputError: wrong length.
+            CommandOutOfRange: a value outside its range; nothing is sent.
+        """
+        ticks = self.bus.sync_write_read_positions(self._goal_ticks(q, "write_read"), self._ids)
+        return self._scale.to_rad([ticks[sid] for sid in self._ids])
+
+    def _goal_ticks(self, q: np.ndarray, what: str) -> dict[int, int]:
+        """``{id: ticks}`` of goal angles ``q`` [rad], every joint checked."""
         values = np.asarray(q, dtype=float).reshape(-1)
         if values.size != len(self.joint_names):
             raise InputError(
-                f"write_goals needs {len(self.joint_names)} values "
+                f"{what} needs {len(self.joint_names)} values "
                 f"({', '.join(self.joint_names)}), got {values.size}"
             )
         ticks = self._scale.to_ticks(values)  # every joint checked before anything is sent
-        self.bus.sync_write_positions(dict(zip(self._ids, ticks, strict=True)))
+        return dict(zip(self._ids, ticks, strict=True))
 
     def set_torque(self, enabled: bool) -> None:
         """Enable or disable the torque of every calibrated servo."""

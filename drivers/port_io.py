@@ -63,6 +63,10 @@ class WireTimedPortMixin:
     wire_free: float = 0.0
     #: When the last byte of the replies awaited by :meth:`exchange` is due [monotonic s].
     reply_due: float = 0.0
+    #: Whether unread input may be waiting: False only after an exchange read exactly
+    #: the reply size and nothing touched the port since (:meth:`exchange` then
+    #: skips its ``tcflush``).
+    stray_input: bool = True
     _pending: bytearray | None = None  # bytes read from the port, not yet asked for
     _min_read: int = 0  # the port's VMIN now (pyserial opens it with 0)
     ser: Any
@@ -99,6 +103,7 @@ class WireTimedPortMixin:
         self.ser.reset_input_buffer()
         if self._pending:
             self._pending.clear()
+        self.stray_input = True  # the SDK's transaction can leave a late reply
         self.set_min_read(0)  # the SDK's reads wait for any byte
 
     def set_min_read(self, count: int) -> None:
@@ -128,6 +133,18 @@ class WireTimedPortMixin:
         (with ``VMIN`` at the reply size, see :meth:`set_min_read`) and ``read``
         until the bytes are in or the deadline passes.
 
+        ``request`` may be several packets, written at once (a Sync Write, which has
+        no reply, before the Sync Read). The ``tcflush`` is skipped while
+        :attr:`stray_input` is False: the exchange before this one read exactly
+        its reply, no sooner than the wire allows, and the bus parsed it clean,
+        so nothing is waiting (a stray byte that came since would spoil this
+        reply, which then goes to the SDK's parser and is retried, as noise on
+        the wire would). A reply in before half its wire time was already
+        waiting when the request went out: the answer to an earlier request
+        that came after its timeout. It is taken, as it would have been after a
+        flush just before it came, and the next exchange flushes, so a late
+        reply never shifts the replies after it.
+
         The wire is half duplex: the request goes out when the packets written before
         it have left (:attr:`wire_free`), the replies take ``reply_ms`` [ms] after it
         (return delays and their bytes); :attr:`reply_due` is when the last byte is
@@ -151,7 +168,9 @@ class WireTimedPortMixin:
             return None
         if self._pending:
             self._pending.clear()
-        termios.tcflush(fd, termios.TCIFLUSH)
+        if self.stray_input:
+            termios.tcflush(fd, termios.TCIFLUSH)
+        self.stray_input = True  # until this exchange has read exactly its reply
         if self._min_read != min(255, reply_size):
             self.set_min_read(reply_size)
         start = time.monotonic()
@@ -176,6 +195,10 @@ class WireTimedPortMixin:
         except BlockingIOError:
             data = b""
         if len(data) >= reply_size:  # the good path: one wake-up, one read
+            # A reply complete before half its wire time was waiting before the
+            # request (a late answer to an earlier one): flush before the next.
+            early = time.monotonic() < due - reply_ms / 2000.0
+            self.stray_input = early or len(data) != reply_size
             return data
         if not data:  # readable, yet nothing there
             data = self._read_ready(fd)  # raises if the port is gone
@@ -276,6 +299,7 @@ class WireTimedPortMixin:
         if self._pending is None:
             self._pending = bytearray()
         self._pending[:0] = data
+        self.stray_input = True
         self.set_min_read(0)  # the SDK's reads wait for any byte
 
     def _read_fd(self, fd: int) -> bytes:

@@ -138,6 +138,22 @@ class SdkPortBus(ServoBus):
         """One Sync Read through :meth:`WireTimedPortMixin.exchange`: parsed with the
         template's ``Struct`` when the replies are a healthy chain's, else by the SDK
         from the same bytes. The reply timer gets the first try's lateness."""
+        return self._fast_exchange(plan, b"", retry=retry)
+
+    def _fast_write_read(
+        self, wplan: Plan, wire: list[int], rplan: Plan, *, retry: bool = False
+    ) -> dict[int, int] | None:
+        """The Sync Write of ``wire`` from its template and the Sync Read of ``rplan``,
+        written at once, in one :meth:`WireTimedPortMixin.exchange`."""
+        writer: SyncWriteTemplate | None = wplan.fast.write
+        if writer is None:
+            return None
+        return self._fast_exchange(rplan, writer.packet(wire), retry=retry)
+
+    def _fast_exchange(self, plan: Plan, before: bytes, *, retry: bool) -> dict[int, int] | None:
+        """One exchange of the Sync Read of ``plan``, the packet ``before`` (no reply)
+        written in front of it; as :meth:`_fast_sync_read`. The first try counts
+        itself as a transaction; a ``retry`` (inside :meth:`_transact`) does not."""
         port, ids, margin = self._port, plan.ids, self.margin
         if margin is None or not self._fast_read_wanted(ids):
             return None
@@ -145,7 +161,7 @@ class SdkPortBus(ServoBus):
         reply_ms = reader.reply_size * 10_000.0 / self.baudrate + len(ids) * self.return_delay * 1e3
         self._stats["transactions"] += not retry
         buf = port.exchange(
-            reader.request,
+            before + reader.request if before else reader.request,
             reader.reply_size,
             reply_ms=reply_ms,
             margin_ms=margin * 1000,
@@ -155,13 +171,7 @@ class SdkPortBus(ServoBus):
             return None
         parsed = reader.parse(buf)
         if parsed is None:
-            port.unread(buf)
-            if buf:
-                data, result = self._fallback_replies(plan)
-            else:  # silence until the deadline: no packet for the SDK's parser either
-                data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
-            self._fast_read_answered(ids, result == self.sdk.COMM_SUCCESS)
-            out = self._sync_read_values(plan, data, result, plan.read_what)
+            out = self._unclean_replies(plan, buf)
         else:
             errors, raw = parsed
             self._fast_read_answered(ids, True)
@@ -173,6 +183,17 @@ class SdkPortBus(ServoBus):
         if not retry:  # Karn's rule: a retry's reply may be the previous try's
             self.reply_timer.observe(time.monotonic() - port.reply_due)
         return out
+
+    def _unclean_replies(self, plan: Plan, buf: bytes | bytearray) -> dict[int, int]:
+        """The values of replies ``buf`` that are not a healthy chain's, through the
+        SDK's parser (silence: a timeout); raises the failure."""
+        self._port.unread(buf)
+        if buf:
+            data, result = self._fallback_replies(plan)
+        else:  # silence until the deadline: no packet for the SDK's parser either
+            data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
+        self._fast_read_answered(plan.ids, result == self.sdk.COMM_SUCCESS)
+        return self._sync_read_values(plan, data, result, plan.read_what)
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
         """One Sync Write from the template: the values packed, one ``write``."""

@@ -18,9 +18,12 @@ import threading
 import tty
 from collections.abc import Callable, Iterator
 
+import numpy as np
 import pytest
 
+from robot_ik import models
 from robot_ik.drivers.bus import ServoBus
+from robot_ik.drivers.calibration import CommandOutOfRange, ServoCalibration
 from robot_ik.drivers.dynamixel import DynamixelBus
 from robot_ik.drivers.errors import (
     BusCorruptPacket,
@@ -29,8 +32,11 @@ from robot_ik.drivers.errors import (
     ServoHardwareError,
 )
 from robot_ik.drivers.feetech import FeetechBus
+from robot_ik.drivers.joint_bus import JointBus
+from robot_ik.drivers.servo_map import load_servo_map
 from robot_ik.drivers.sim import dxl_codec, sts_codec
 from robot_ik.drivers.tables import model_by_name
+from robot_ik.errors import InputError
 
 IDS = [1, 2, 3, 4, 5, 6]
 VALUES = {1: 100, 2: -5, 3: 2048, 4: 4095, 5: 0, 6: -300}
@@ -80,6 +86,7 @@ class ScriptedChain:
         self.path = os.ttyname(slave)
         self._slave: int | None = slave  # held until the bus has opened the path
         self.requests: list[int] = []  # instruction of each request
+        self.params: list[bytes] = []  # and its parameters
         self.answered = threading.Semaphore(0)  # one release per scripted answer
         self._stop = threading.Event()
         self._decoder = sts_codec.Decoder() if protocol == "feetech" else dxl_codec.Decoder()
@@ -102,6 +109,7 @@ class ScriptedChain:
                 return
             for pkt in self._decoder.feed(data):
                 self.requests.append(pkt.instruction)
+                self.params.append(pkt.params)
                 if pkt.instruction == 0x83 or not self.script:  # Sync Write: no reply
                     continue
                 self._answer(self.script.pop(0))
@@ -124,7 +132,7 @@ class ScriptedChain:
 
 
 BUSES: dict[str, type[ServoBus]] = {"feetech": FeetechBus, "dynamixel": DynamixelBus}
-Run = Callable[[list[object]], tuple[ServoBus, ScriptedChain]]
+Run = Callable[..., tuple[ServoBus, ScriptedChain]]
 
 
 @pytest.fixture(params=["feetech", "dynamixel"])
@@ -132,9 +140,9 @@ def protocol(request: pytest.FixtureRequest) -> str:
     return str(request.param)
 
 
-def open_bus(protocol: str, chain: ScriptedChain) -> ServoBus:
+def open_bus(protocol: str, chain: ScriptedChain, **extra: object) -> ServoBus:
     kwargs = {"fast_sync_read": True} if protocol == "dynamixel" else {}
-    bus = BUSES[protocol](chain.path, **kwargs, **KW).open()
+    bus = BUSES[protocol](chain.path, **kwargs, **KW, **extra).open()
     chain.release_slave()
     return bus
 
@@ -145,10 +153,10 @@ def run(protocol: str) -> Iterator[Run]:
     closed after the test."""
     opened: list[tuple[ServoBus, ScriptedChain]] = []
 
-    def start(script: list[object]) -> tuple[ServoBus, ScriptedChain]:
+    def start(script: list[object], **extra: object) -> tuple[ServoBus, ScriptedChain]:
         chain = ScriptedChain(protocol, script)
         try:
-            bus = open_bus(protocol, chain)
+            bus = open_bus(protocol, chain, **extra)
         except BaseException:
             chain.close()
             raise
@@ -271,3 +279,147 @@ def test_the_first_fast_path_read_of_a_fresh_wire_timed_emulator_does_not_time_o
             assert bus.margin is not None and bus.margin >= 0.05
             assert bus.sync_read_positions(IDS) == dict.fromkeys(IDS, 2048)
             assert bus.stats.timeouts == 0 and bus.stats.transactions == 1
+
+
+# -- the tick as one transaction: Sync Write and Sync Read in one write ------------
+GOALS = {1: 1000, 2: 3000, 3: 2048, 4: 10, 5: 4000, 6: 2047}
+
+
+def read_instruction(protocol: str) -> int:
+    return 0x82 if protocol == "feetech" else 0x8A
+
+
+def goal_params(protocol: str, goals: dict[int, int]) -> bytes:
+    """The parameters of the Sync Write of ``goals`` to Goal_Position (the SDK's layout)."""
+    reg = model_by_name(MODEL[protocol]).register("Goal_Position")
+    head = bytes((reg.address, reg.size))
+    if protocol == "dynamixel":
+        head = reg.address.to_bytes(2, "little") + reg.size.to_bytes(2, "little")
+    return head + b"".join(bytes((sid,)) + reg.encode(v) for sid, v in goals.items())
+
+
+def test_write_read_sends_both_packets_and_reads_the_replies(protocol: str, run: Run) -> None:
+    bus, chain = run([clean_reply(protocol, VALUES)] * 2)
+    assert bus.sync_write_read_positions(GOALS, IDS) == VALUES
+    assert bus.sync_write_read_positions(GOALS, IDS) == VALUES
+    assert chain.requests == [0x83, read_instruction(protocol)] * 2
+    assert chain.params[0] == goal_params(protocol, GOALS)
+    assert bus.stats.transactions == 2 and bus.stats.retries == 0
+    assert bus.reply_timer.samples == 2
+
+
+def test_write_read_noise_is_retried_whole(protocol: str, run: Run) -> None:
+    """A failed try sends the goals again with the read (a goal written twice is the
+    same goal), and the retry gives the reply timer no sample (Karn's rule)."""
+    reply = clean_reply(protocol, VALUES)
+    noise = bytes(random.Random(11).randrange(256) for _ in reply)
+    bus, chain = run([noise, reply])
+    assert bus.sync_write_read_positions(GOALS, IDS) == VALUES
+    assert chain.requests == [0x83, read_instruction(protocol)] * 2
+    assert chain.params[2] == goal_params(protocol, GOALS)
+    assert bus.stats.retries == 1 and bus.reply_timer.samples == 0
+
+
+def test_write_read_cut_off_reply_then_bad_checksums_raise(protocol: str, run: Run) -> None:
+    reply = clean_reply(protocol, VALUES)
+    bad = bytearray(reply)
+    bad[-1] ^= 0xFF
+    bus, _ = run([reply[:-3], bytes(bad), bytes(bad)])
+    with pytest.raises(
+        (BusCorruptPacket, BusTimeout), match=r"sync read .Present_Position.*after 3 tries"
+    ):
+        bus.sync_write_read_positions(GOALS, IDS)
+    assert bus.stats.retries == 2
+
+
+def test_write_read_silence_raises_timeout(protocol: str, run: Run) -> None:
+    bus, chain = run([None] * 3)
+    with pytest.raises(BusTimeout, match=r"'Present_Position'.*after 3 tries"):
+        bus.sync_write_read_positions(GOALS, IDS)
+    assert bus.stats.timeouts == 3
+    assert chain.requests == [0x83, read_instruction(protocol)] * 3
+
+
+def test_write_read_the_port_vanishing_is_a_disconnect(protocol: str, run: Run) -> None:
+    bus, chain = run([VANISH])
+    with pytest.raises(BusDisconnected, match="after 3 tries"):
+        bus.sync_write_read_positions(GOALS, IDS)
+    assert chain.requests == [0x83, read_instruction(protocol)]
+
+
+@pytest.mark.parametrize("protocol", ["feetech"])
+def test_write_read_status_error_is_never_dropped(protocol: str, run: Run) -> None:
+    bus, _ = run([clean_reply(protocol, VALUES, {2: 0x08})])
+    with pytest.raises(ServoHardwareError, match=r"servo 2 reports hardware error 0x08"):
+        bus.sync_write_read_positions(GOALS, IDS)
+
+
+def test_write_read_bad_goal_is_refused_before_anything_is_sent(protocol: str, run: Run) -> None:
+    bus, chain = run([clean_reply(protocol, VALUES)])
+    with pytest.raises(InputError, match="Goal_Position"):
+        bus.sync_write_read_positions({**GOALS, 3: 2**40}, IDS)
+    with pytest.raises(InputError, match="read-only"):
+        bus.write_read("Present_Position", GOALS, "Present_Position", IDS)
+    assert bus.sync_read_positions(IDS) == VALUES  # the chain's first request is this read
+    assert chain.requests == [read_instruction(protocol)]
+
+
+@pytest.mark.parametrize("protocol", ["feetech"])  # so101's servos
+def test_joint_bus_write_read_refuses_out_of_range_commands_before_sending(
+    protocol: str, run: Run
+) -> None:
+    """``JointBus.write_read`` (the teleoperation loop's tick) checks every joint
+    against the calibration first: CommandOutOfRange, nothing on the wire."""
+    smap = load_servo_map(models.servo_map_path("so101", must_exist=True))
+    cal = ServoCalibration.from_servo_map(smap)
+    bus, chain = run([clean_reply("feetech", dict.fromkeys(cal.ids, 2048))])
+    arm = JointBus(bus, cal)
+    q = np.zeros(len(arm.joint_names))
+    q[0] = 100.0  # [rad]: far outside any range
+    with pytest.raises(CommandOutOfRange):
+        arm.write_read(q)
+    assert chain.requests == []
+    present = arm.write_read(np.zeros(len(arm.joint_names)))
+    assert chain.requests == [0x83, 0x82]
+    np.testing.assert_allclose(present, arm.calibration.tick_scale().to_rad([2048] * len(cal.ids)))
+
+
+def test_a_reply_in_before_its_wire_time_makes_the_next_exchange_flush(
+    protocol: str, run: Run
+) -> None:
+    """Regression guard of the skipped ``tcflush``: a reply complete before it could
+    have crossed the wire was waiting before its request (a late answer to an earlier
+    one); the exchange after it drops unread input first, so a stale reply never
+    shifts the replies after it. At 57,600 baud the chain's instant answers are all
+    that early."""
+    later = {sid: v + 1 for sid, v in VALUES.items()}
+    bus, chain = run([clean_reply(protocol, VALUES), clean_reply(protocol, later)], baudrate=57600)
+    assert bus.sync_write_read_positions(GOALS, IDS) == VALUES
+    port = bus._port  # type: ignore[attr-defined]
+    assert port.stray_input  # instant: in before half its wire time
+    stale = clean_reply(protocol, {sid: 0 for sid in IDS})
+    os.write(chain.master, stale)  # a late reply arrives between two ticks
+    fd = port.descriptor()
+    assert select.select([fd], [], [], 10)[0]  # it is in (VMIN: all of it)
+    assert bus.sync_write_read_positions(GOALS, IDS) == later  # flushed, not taken
+
+
+@pytest.mark.parametrize("protocol", ["feetech", "dynamixel"])
+def test_the_flush_is_skipped_only_after_a_clean_exchange_on_the_wire(protocol: str) -> None:
+    """On the wire-timed emulator replies come no sooner than the wire allows: after a
+    clean exchange the next one skips its ``tcflush``; any SDK transaction (which may
+    leave a late reply) brings it back."""
+    from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
+
+    servos = tuple((i, MODEL[protocol], 2048.0) for i in IDS)
+    cfg = EmulatorConfig(protocol, servos, wire_timed=True, return_delay=0)
+    kwargs = {"fast_sync_read": True} if protocol == "dynamixel" else {}
+    with SimBus(cfg) as sim, BUSES[protocol](sim.path, return_delay=0.0, **kwargs) as bus:
+        port = bus._port  # type: ignore[attr-defined]
+        goals = dict.fromkeys(IDS, 2048)
+        assert bus.sync_write_read_positions(goals, IDS) == dict.fromkeys(IDS, 2048)
+        assert not port.stray_input
+        assert bus.read_one("Present_Position", 3) == 2048  # through the SDK
+        assert port.stray_input
+        assert bus.sync_write_read_positions(goals, IDS) == dict.fromkeys(IDS, 2048)
+        assert not port.stray_input

@@ -704,6 +704,11 @@ class SimBus:
         self._proc: multiprocessing.process.BaseProcess | None = None
         self._conn: multiprocessing.connection.Connection | None = None
 
+    @property
+    def pid(self) -> int | None:
+        """The emulator's process ID (None: not started)."""
+        return None if self._proc is None else self._proc.pid
+
     def start(self) -> SimBus:
         """Start the emulator process and wait until its pty is open.
 

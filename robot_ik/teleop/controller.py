@@ -494,7 +494,9 @@ class BusLink:
 
     Reads go on the scheduled ticks: a read right after a frame's write would delay
     the next frame if it came during the read. A stream as fast as the loop still gets
-    a read at least every other period.
+    a read at least every other period. On a bus with ``write_read`` (``JointBus``) a
+    tick that reads writes and reads in one transaction; its latency then ends with
+    the replies.
     """
 
     def __init__(
@@ -513,19 +515,28 @@ class BusLink:
         self._clock = clock
         self.faults = BusFaults(config.max_bus_faults)
         self._last_read: float | None = None
+        # a bus that writes and reads a tick in one transaction (write_read) gets it
+        self._write_read: Callable[[FloatArray], FloatArray] | None = getattr(
+            bus, "write_read", None
+        )
 
     def exchange(
         self, q_cmd: FloatArray, *, tick: int, now: float, woke: bool, latency_from: float | None
     ) -> Exchange:
         """Write the goals of ``q_cmd`` (and read back when due) at tick ``tick``."""
         try:
-            self.bus.write_goals(q_cmd[self._idx])
-            latency = float("nan") if latency_from is None else self._clock() - latency_from
-            q_present = None
             last = self._last_read
             due = self._read_every and tick % self._read_every == 0
-            if due and (not woke or last is None or now - last >= 2 * self._dt):
+            read = due and (not woke or last is None or now - last >= 2 * self._dt)
+            q_present = None
+            if read and self._write_read is not None:  # one transaction (JointBus)
+                q_present = np.asarray(self._write_read(q_cmd[self._idx]), dtype=float)
+            else:
+                self.bus.write_goals(q_cmd[self._idx])
+            latency = float("nan") if latency_from is None else self._clock() - latency_from
+            if read and q_present is None:
                 q_present = np.asarray(self.bus.read_positions(), dtype=float)
+            if read:
                 self._last_read = now
         except RobotIKError as exc:
             stop = self.faults.failed(exc)
