@@ -63,6 +63,8 @@ class WireTimedPortMixin:
     wire_free: float = 0.0
     #: When the last byte of the replies awaited by :meth:`exchange` is due [monotonic s].
     reply_due: float = 0.0
+    #: When :meth:`exchange` last returned what came [monotonic s].
+    reply_at: float = 0.0
     #: Whether unread input may be waiting: False only after an exchange read exactly
     #: the reply size and nothing touched the port since (:meth:`exchange` then
     #: skips its ``tcflush``).
@@ -197,12 +199,15 @@ class WireTimedPortMixin:
         if len(data) >= reply_size:  # the good path: one wake-up, one read
             # A reply complete before half its wire time was waiting before the
             # request (a late answer to an earlier one): flush before the next.
-            early = time.monotonic() < due - reply_ms / 2000.0
+            self.reply_at = now = time.monotonic()
+            early = now < due - reply_ms / 2000.0
             self.stray_input = early or len(data) != reply_size
             return data
         if not data:  # readable, yet nothing there
             data = self._read_ready(fd)  # raises if the port is gone
-        return self._read_rest(fd, bytearray(data), reply_size, deadline)
+        data = self._read_rest(fd, bytearray(data), reply_size, deadline)
+        self.reply_at = time.monotonic()
+        return data
 
     def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
         """``buf`` completed to ``size`` bytes from ``fd`` until ``deadline`` [monotonic s]."""

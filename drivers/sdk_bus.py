@@ -172,6 +172,7 @@ class SdkPortBus(ServoBus):
         parsed = reader.parse(buf)
         if parsed is None:
             out = self._unclean_replies(plan, buf)
+            port.reply_at = time.monotonic()
         else:
             errors, raw = parsed
             self._fast_read_answered(ids, True)
@@ -181,7 +182,7 @@ class SdkPortBus(ServoBus):
                         self._check_status(sid, error, plan.read_what)
             out = dict(zip(ids, plan.register.from_wire(raw), strict=True))
         if not retry:  # Karn's rule: a retry's reply may be the previous try's
-            self.reply_timer.observe(time.monotonic() - port.reply_due)
+            self.reply_timer.observe(port.reply_at - port.reply_due)
         return out
 
     def _unclean_replies(self, plan: Plan, buf: bytes | bytearray) -> dict[int, int]:
