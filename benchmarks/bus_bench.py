@@ -2,18 +2,24 @@
 
 One loop = sync write of 6 goals + sync read of 6 present positions, at
 1 Mbaud with return delay 0, through the vendor SDKs (DynamixelBus with Fast
-Sync Read; FeetechBus). The emulator runs in its own process and paces every
-reply at 10 bits a byte. Reported per protocol:
+Sync Read; FeetechBus). The loop is measured as one call,
+``sync_write_read_positions`` (both packets in one ``write``, one wait for the
+replies: what ``JointBus.write_read`` and the teleoperation loop's read ticks
+use), and as two calls, ``sync_write_positions`` then ``sync_read_positions``.
+The emulator runs in its own process and paces every reply at 10 bits a byte.
+Reported per protocol:
 
 * loop rate [Hz], p50 / p99 loop time [ms], and the ratio to the wire limit
   (the bytes of one loop x 10 / baud);
 * CPU use of the client process during the loop (its own user + system time
-  from ``getrusage``, over wall time, and per loop, and its context switches per
-  loop; the emulator is another process and is not counted), for this bus, the
-  plain SDKs and rustypot alike;
+  from ``getrusage(RUSAGE_SELF)``, over wall time, and per loop, and its context
+  switches per loop), for this bus, the plain SDKs and rustypot alike; the
+  emulator is another process, not counted: its own CPU per loop (from
+  ``/proc/PID/stat``) is reported beside it;
 * where this bus's CPU goes, per loop: the I/O floor (the same system calls with
-  the same packets, made by a bare loop on the port: write, ``tcflush``, write,
-  ``select``, read; its waits and wake-ups included), the packet code (the
+  the same packets, made by a bare loop on the port: one ``write`` of both
+  packets, or two, then ``select`` and ``read``; its waits and wake-ups
+  included), the packet code (the
   templates' packing, checks and parsing, timed warm in a tight loop), and the
   rest (the bus's own Python, retry and timer bookkeeping included, run with
   caches cold after each wake-up);
