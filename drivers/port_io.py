@@ -205,9 +205,9 @@ class WireTimedPortMixin:
             return data
         if not data:  # readable, yet nothing there
             data = self._read_ready(fd)  # raises if the port is gone
-        data = self._read_rest(fd, bytearray(data), reply_size, deadline)
+        rest = self._read_rest(fd, bytearray(data), reply_size, deadline)
         self.reply_at = time.monotonic()
-        return data
+        return rest
 
     def _read_rest(self, fd: int, buf: bytearray, size: int, deadline: float) -> bytearray:
         """``buf`` completed to ``size`` bytes from ``fd`` until ``deadline`` [monotonic s]."""
