@@ -9,8 +9,9 @@ status-error checks, torque off on close) lives here once. The errors are in
 :mod:`~robot_ik.drivers.errors`, the retry policy and the reply timer in
 :mod:`~robot_ik.drivers.retry`. A subclass may give the control loop's sync read
 and sync write a fast path (``_fast_templates``, ``_fast_sync_read``,
-``_fast_sync_write``): its first try is made there, and a failed one is
-counted, classified and retried here as any other.
+``_fast_sync_write``, and ``_fast_write_read`` for both in one exchange): its
+first try is made there, and a failed one is counted, classified and retried
+here as any other.
 
 Timeouts. Both SDKs wait for a reply ``bytes x byte time + 34 ms`` (twice a
 16 ms USB latency timer plus 2 ms), whatever the baud rate, so one lost reply
