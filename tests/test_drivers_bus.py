@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import dynamixel_sdk
 import pytest
@@ -121,6 +122,20 @@ def test_eeprom_locked_while_torque_on(bus: ServoBus, sim: SimBus) -> None:
     bus.write("Homing_Offset", {1: 0})
 
 
+def sdk_call(call: Callable[..., Any], *args: int) -> Any:
+    """One plain-SDK transaction, repeated (up to 5 tries) while it ends in a
+    communication failure (a reply later than the SDK's fixed ~34 ms timeout when a
+    loaded host stalls the emulator), as a client script on a real bus would. The
+    servo's own status (the error byte, the value) is never retried away: only the
+    SDK's transport codes below zero are."""
+    for _ in range(4):
+        out = call(*args)
+        first = out[0] if call.__name__.startswith("write") else out[1]
+        if first >= 0:
+            return out
+    return call(*args)
+
+
 def test_firmware_refuses_eeprom_write_with_torque_on_raw_sdk(sim: SimBus) -> None:
     """The emulator itself locks EEPROM, as seen by a plain SDK client."""
     if sim.config.protocol == "dynamixel":
@@ -128,11 +143,11 @@ def test_firmware_refuses_eeprom_write_with_torque_on_raw_sdk(sim: SimBus) -> No
         ph = dynamixel_sdk.PacketHandler(2.0)
         assert port.openPort()
         try:
-            assert ph.write1ByteTxRx(port, 1, 64, 1) == (dynamixel_sdk.COMM_SUCCESS, 0)
-            result, error = ph.write4ByteTxRx(port, 1, 20, 55)  # Homing_Offset
+            assert sdk_call(ph.write1ByteTxRx, port, 1, 64, 1) == (dynamixel_sdk.COMM_SUCCESS, 0)
+            result, error = sdk_call(ph.write4ByteTxRx, port, 1, 20, 55)  # Homing_Offset
             assert (result, error) == (dynamixel_sdk.COMM_SUCCESS, 7)  # access error
-            assert ph.read4ByteTxRx(port, 1, 20)[0] == 0
-            ph.write1ByteTxRx(port, 1, 64, 0)
+            assert sdk_call(ph.read4ByteTxRx, port, 1, 20)[0] == 0
+            sdk_call(ph.write1ByteTxRx, port, 1, 64, 0)
         finally:
             port.closePort()
     else:
@@ -140,9 +155,9 @@ def test_firmware_refuses_eeprom_write_with_torque_on_raw_sdk(sim: SimBus) -> No
         ph = scservo_sdk.PacketHandler(0)
         assert port.openPort()
         try:
-            ph.write1ByteTxRx(port, 1, 40, 1)
-            ph.write2ByteTxRx(port, 1, 31, 55)  # Homing_Offset: not stored
-            assert ph.read2ByteTxRx(port, 1, 31)[0] == 0
+            sdk_call(ph.write1ByteTxRx, port, 1, 40, 1)
+            sdk_call(ph.write2ByteTxRx, port, 1, 31, 55)  # Homing_Offset: not stored
+            assert sdk_call(ph.read2ByteTxRx, port, 1, 31)[0] == 0
             ph.write1ByteTxRx(port, 1, 40, 0)
         finally:
             port.closePort()
@@ -157,7 +172,7 @@ def test_sign_magnitude_on_the_wire(bus: ServoBus, sim: SimBus) -> None:
     ph = scservo_sdk.PacketHandler(0)
     port.openPort()
     try:
-        assert ph.read2ByteTxRx(port, 2, 31)[0] == (1 << 11) | 300
+        assert sdk_call(ph.read2ByteTxRx, port, 2, 31)[0] == (1 << 11) | 300
     finally:
         port.closePort()
     bus.write("Homing_Offset", {2: 0})
