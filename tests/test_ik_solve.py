@@ -25,6 +25,7 @@ from robot_ik.ik import (
     PositionTask,
     PostureTask,
     build_problem,
+    prepare_solve,
     solve,
     solve_problem,
 )
@@ -423,6 +424,27 @@ def test_tracking_with_set_target_reuses_the_built_problem(arm6: Robot) -> None:
         res = solve(arm6, {"tool": p}, q0=q)
         np.testing.assert_allclose(arm6.frame_pose(res.q, "tool")[0], p, atol=1e-4)
         q = res.q
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_prepared_solve_takes_the_iterates_of_solve_problem(method: str, arm6: Robot) -> None:
+    """prepare_solve builds the method's step once; every later solve from a new start
+    and for moved goals gives what solve_problem gives on the same problem."""
+    rng = np.random.default_rng(5)
+    task = PoseTask("tool", [0, 0, 0], [1, 0, 0, 0])
+    q = arm6.random_q(rng, margin=0.5)
+    problem = build_problem(arm6, [task], q0=q)
+    kw = {"method": method, "pos_tol": 1e-5, "rot_tol": 1e-4, "max_iter": ITER.get(method, 40)}
+    prepared = prepare_solve(problem, **kw)  # type: ignore[arg-type]
+    for _ in range(4):
+        p, quat = _reachable_pose(arm6, "tool", rng, q, 0.3)
+        task.set_target(p, quat)
+        problem.q0 = q
+        fresh = solve_problem(problem, **kw)  # type: ignore[arg-type]
+        again = prepared(q)
+        np.testing.assert_array_equal(again.q, fresh.q)
+        assert (again.iterations, again.converged) == (fresh.iterations, fresh.converged)
+        q = again.q
 
 
 def test_posture_task_pulls_toward_the_natural_pose(arm6: Robot) -> None:

@@ -22,6 +22,7 @@ from robot_ik.ik.solve import (
     IKSolver,
     SolveSettings,
     method_options,
+    prepare_solve,
     solve,
     solve_problem,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "TaskStack",
     "build_problem",
     "method_options",
+    "prepare_solve",
     "solve",
     "solve_problem",
 ]

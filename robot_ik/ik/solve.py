@@ -70,6 +70,7 @@ __all__ = [
     "SolveSettings",
     "method_module",
     "method_options",
+    "prepare_solve",
     "solve",
     "solve_problem",
 ]
@@ -493,6 +494,41 @@ def solve_problem(
 ) -> IKResult:
     """Solve a built :class:`IKProblem` from its ``q0`` (see :func:`solve` for the
     arguments)."""
+    return prepare_solve(
+        problem,
+        method=method,
+        pos_tol=pos_tol,
+        rot_tol=rot_tol,
+        max_iter=max_iter,
+        time_budget=time_budget,
+        max_restarts=max_restarts,
+        restart_methods=restart_methods,
+        seed=seed,
+        options=options,
+    )(problem.q0)
+
+
+def prepare_solve(
+    problem: IKProblem,
+    *,
+    method: str = "dls",
+    pos_tol: float = 1e-4,
+    rot_tol: float = 1e-3,
+    max_iter: int = 100,
+    time_budget: float | None = None,
+    max_restarts: int | None = None,
+    restart_methods: Sequence[str] | None = None,
+    seed: int = 0,
+    options: Mapping[str, Any] | None = None,
+) -> Callable[[FloatArray], IKResult]:
+    """:func:`solve_problem` with the settings checked and the method's step built once:
+    ``solve(q0)`` solves the problem from a validated ``q0`` (nq,) inside the limits, for
+    the tasks' current goals (for a caller that solves the same problem again and again,
+    a retargeting loop).
+
+    Raises:
+        InputError: bad settings, or a method that does not handle the problem.
+    """
     settings = SolveSettings(
         *_settings(
             method, pos_tol, rot_tol, max_iter, time_budget, max_restarts, restart_methods, seed
@@ -500,4 +536,9 @@ def solve_problem(
         options or {},
     )
     settings.check(problem)
-    return _run(problem, settings, _local_method(problem, settings), problem.q0)
+    local = _local_method(problem, settings)
+
+    def solve(q0: FloatArray) -> IKResult:
+        return _run(problem, settings, local, q0)
+
+    return solve

@@ -10,7 +10,7 @@ Per frame:
    slow is *in contact* (with hysteresis); while it is, its targets are pinned to the
    touchdown position with the sole flat (no skating), and no foot target is ever
    below the floor (no penetration);
-4. IK with :func:`robot_ik.ik.solve_problem` on a problem built once
+4. IK with :func:`robot_ik.ik.prepare_solve` on a problem built once
    (:func:`robot_ik.ik.build_problem`) whose task objects are re-targeted every frame
    (``set_target``), warm-started from the previous frame, with a posture task on the
    unmapped / twist-prone joints (hip yaw, head) against waist twisting;
@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from robot_ik.errors import InputError
 from robot_ik.ik import (
     METHODS,
+    IKResult,
     OrientationTask,
     PoseTask,
     PositionTask,
@@ -48,7 +49,7 @@ from robot_ik.ik import (
     Task,
     build_problem,
     method_options,
-    solve_problem,
+    prepare_solve,
 )
 from robot_ik.ik.collision import (
     CollisionAvoidanceTask,
@@ -78,6 +79,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+Solve = Callable[[FloatArray], IKResult]
 FilterMode = Literal["auto", "none", "butterworth", "one_euro"]
 FILTER_MODES = ("auto", "none", "butterworth", "one_euro")
 
@@ -515,6 +517,8 @@ class Retargeter:
         self._problem = build_problem(robot, self._tasks, q0=self.calibration.q_ref)
         # One solve with a settle step where the method has one, else two solves.
         self._settle_step = "settle_tol" in method_options(self.method)
+        # The prepared solves of the problem, per settings (:meth:`_solver`).
+        self._solvers: dict[tuple[str, int, float, float, float | None], Solve] = {}
 
     def _setup_feet(self) -> None:
         """The mapped feet: their keypoint columns, the keypoints a held foot carries
@@ -1006,24 +1010,32 @@ class Retargeter:
         see that decrease (folded into one solve where the method has a settle step,
         :func:`robot_ik.ik.loop.iterate`, so the result is not evaluated twice).
         """
-        prob = self._problem
-        kw = {"method": self.method, "pos_tol": self.pos_tol, "rot_tol": self.rot_tol}
-        prob.q0 = q0
         if self._settle_step and max_iter >= 2:
-            res = solve_problem(
-                prob,
-                max_iter=max_iter,
-                options={"settle_tol": self.settle_tol},
-                **kw,  # type: ignore[arg-type]
-            )
+            res = self._solver(max_iter, self.settle_tol)(q0)
             return np.array(res.q), res.converged
-        res = solve_problem(prob, max_iter=max(1, max_iter - 1), **kw)  # type: ignore[arg-type]
+        res = self._solver(max(1, max_iter - 1))(q0)
         if res.converged or max_iter < 2:
             return np.array(res.q), res.converged
-        prob.q0 = np.array(res.q)
-        last = solve_problem(prob, max_iter=1, **kw)  # type: ignore[arg-type]
+        last = self._solver(1)(np.array(res.q))
         settled = res.cost - last.cost <= self.settle_tol * res.cost
         return np.array(last.q), bool(last.converged or settled)
+
+    def _solver(self, max_iter: int, settle_tol: float | None = None) -> Solve:
+        """The prepared IK solve (:func:`robot_ik.ik.prepare_solve`) of the problem for
+        these settings, built on first use and kept: ``solve(q0)``."""
+        key = (self.method, max_iter, self.pos_tol, self.rot_tol, settle_tol)
+        solve = self._solvers.get(key)
+        if solve is None:
+            solve = prepare_solve(
+                self._problem,
+                method=self.method,
+                pos_tol=self.pos_tol,
+                rot_tol=self.rot_tol,
+                max_iter=max_iter,
+                options=None if settle_tol is None else {"settle_tol": settle_tol},
+            )
+            self._solvers[key] = solve
+        return solve
 
     def _bounded_steps(self, q_prev: FloatArray, lim: float | FloatArray) -> FloatArray:
         """``refine_iter`` Gauss-Newton steps from ``q_prev`` with every scalar joint
