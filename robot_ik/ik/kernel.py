@@ -43,6 +43,7 @@ __all__ = [
     "advance",
     "clip_into",
     "normal_solve",
+    "points_error",
     "pose_axes_error",
     "pose_axes_jacobian",
     "write_pose_goal",
@@ -438,3 +439,31 @@ def pose_axes_jacobian(J6, rot, wp, wr, J):
             J[3 + 3 * a, j] = wr * (r2 * w1 - r1 * w2)
             J[4 + 3 * a, j] = wr * (r0 * w2 - r2 * w0)
             J[5 + 3 * a, j] = wr * (r1 * w0 - r0 * w1)
+
+
+@njit(cache=True)
+def points_error(xpos, xmat, bodies, local, goals, wrows, points, e):
+    """The stacked position error of points fixed on bodies: ``p_i = x_b + R_b c_i`` with
+    ``x_b`` = ``xpos[bodies[i]]``, flat ``R_b`` = ``xmat[bodies[i]]`` and ``c_i`` =
+    ``local[i]`` [m], written into ``points`` (n, 3); ``e[3i:3i+3] = w (p_i - goals[i])``
+    with ``w`` = ``wrows[3i]``.
+
+    Returns:
+        the largest ``‖p_i - goals[i]‖`` [m].
+    """
+    worst = 0.0
+    for i in range(bodies.shape[0]):
+        b = bodies[i]
+        s = 0.0
+        for r in range(3):
+            p = xpos[b, r] + (
+                xmat[b, 3 * r] * local[i, 0]
+                + xmat[b, 3 * r + 1] * local[i, 1]
+                + xmat[b, 3 * r + 2] * local[i, 2]
+            )
+            points[i, r] = p
+            d = p - goals[i, r]
+            e[3 * i + r] = wrows[3 * i + r] * d
+            s += d * d
+        worst = max(worst, s)
+    return math.sqrt(worst)

@@ -49,6 +49,7 @@ from robot_ik.robot import Robot
 from robot_ik.rotations import unit_quat_matrix_entries
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 OrientationForm = Literal["axes", "log"]
 ORIENTATION_FORMS = ("axes", "log")
 
@@ -69,6 +70,7 @@ __all__ = [
     "PoseTask",
     "PositionTask",
     "PostureTask",
+    "StackedPositionTask",
     "Task",
     "WriterTask",
     "check_weight",
@@ -524,6 +526,140 @@ class PositionTask(Task):
             return sqrt(x * x + y * y + z * z), 0.0
 
         return write
+
+
+class StackedPositionTask(Task):
+    """Several :class:`PositionTask` as one task: the same rows in the same order (each
+    member's ``w (p - p_g)``), written with one gather of the points from
+    ``data.xpos`` / ``data.xmat`` and one ``mj_jac`` per point, instead of a Python
+    call per task and evaluation (a whole-body retargeting problem tracks a dozen
+    points).
+
+    The members' goals become views of this task's goal buffer (``(n, 3)``), so each
+    member's ``set_target`` moves its rows; their weights are read live. A member may
+    still be used on its own (its error and Jacobian are unchanged).
+
+    Args:
+        tasks: the position tasks, at least one.
+
+    Raises:
+        InputError: no tasks, or an entry that is not a :class:`PositionTask`.
+    """
+
+    has_position = True
+
+    def __init__(self, tasks: tuple[PositionTask, ...] | list[PositionTask]) -> None:
+        self.tasks = tuple(tasks)
+        if not self.tasks or not all(type(t) is PositionTask for t in self.tasks):
+            raise InputError(
+                f"StackedPositionTask takes one or more PositionTask objects, got {tasks!r}"
+            )
+        self._goals = np.array([t.target for t in self.tasks], dtype=float)
+        self._share_goals()
+
+    def _share_goals(self) -> None:
+        for i, t in enumerate(self.tasks):
+            t.target = self._goals[i]
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # A copy or an unpickled task gets its members' goals back onto its own buffer.
+        self.__dict__.update(state)
+        self._share_goals()
+
+    @property
+    def dim(self) -> int:
+        return 3 * len(self.tasks)
+
+    @property
+    def weight(self) -> float:
+        """Always 1: each member's own ``weight`` weighs its rows."""
+        return 1.0
+
+    @weight.setter
+    def weight(self, value: float) -> None:
+        if check_weight(value) != 1.0:
+            raise InputError("a StackedPositionTask is weighed by its members' weights; set those")
+
+    def dofs(self, robot: Robot) -> set[int]:
+        return set().union(*(t.dofs(robot) for t in self.tasks))
+
+    def bind(self, robot: Robot) -> None:
+        for t in self.tasks:
+            t.bind(robot)
+
+    def _points(self, robot: Robot) -> tuple[IntArray, FloatArray]:
+        """Each point as its body and a constant point in that body's frame [m]."""
+        m = robot.model
+        bodies, local = [], []
+        for t in self.tasks:
+            f = robot.frame(t.frame or "")
+            c = np.zeros(3) if t.offset is None else t.offset.copy()
+            if f.kind == "site":  # a site is a fixed point and rotation on its body
+                rot = np.empty(9)
+                mujoco.mju_quat2Mat(rot, m.site_quat[f.id])
+                c = m.site_pos[f.id] + rot.reshape(3, 3) @ c
+            bodies.append(f.body_id)
+            local.append(c)
+        return np.array(bodies, dtype=np.int64), np.array(local)
+
+    def write_error(self, robot: Robot, e: FloatArray) -> tuple[float, float]:
+        return self.error_writer(robot, e)()
+
+    def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
+        self.jacobian_writer(robot, J)()
+
+    def _scratch_for(self, robot: Robot) -> _StackScratch:
+        sc: _StackScratch | None = self.__dict__.get("_scratch")
+        if sc is None or sc.robot is not robot:
+            sc = _StackScratch(robot, *self._points(robot))
+            self.__dict__["_scratch"] = sc
+        return sc
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        sc = self._scratch_for(robot)
+        d, bodies, C, P, goals, tasks = robot.data, sc.bodies, sc.C, sc.P, self._goals, self.tasks
+        run = kernel.points_error
+
+        def write() -> tuple[float, float]:
+            ws = [t._weight for t in tasks]
+            if ws != sc.weights:
+                sc.set_weights(ws)
+            return run(d.xpos, d.xmat, bodies, C, goals, sc.wrows, P, e), 0.0
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        sc = self._scratch_for(robot)
+        m, d, P = robot.model, robot.data, sc.P
+        blocks = [(J[3 * i : 3 * i + 3], P[i], b) for i, b in enumerate(sc.bodies.tolist())]
+        mj_jac, mul = mujoco.mj_jac, np.multiply
+
+        def write() -> None:
+            for rows, p, b in blocks:
+                mj_jac(m, d, rows, None, p, b)
+            if not sc.unit:
+                mul(J, sc.wrows[:, None], out=J)
+
+        return write
+
+
+class _StackScratch:
+    """What a stacked position task's writers share for one robot: each point's body
+    and local point, the points of the last error, the weights on the rows."""
+
+    def __init__(self, robot: Robot, bodies: IntArray, C: FloatArray) -> None:
+        self.robot = robot
+        self.bodies, self.C = bodies, C
+        n = len(bodies)
+        self.P = np.zeros((n, 3))
+        self.weights: list[float] = []
+        self.wrows = np.ones(3 * n)  # each point's weight on its three rows
+        self.unit = True
+
+    def set_weights(self, ws: list[float]) -> None:
+        self.weights = ws
+        self.wrows[:] = np.repeat(ws, 3)
+        self.unit = all(w == 1.0 for w in ws)
 
 
 class _GoalRotation:

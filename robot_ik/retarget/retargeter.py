@@ -57,6 +57,7 @@ from robot_ik.ik.collision import (
     pair_margins,
     pairs_between,
 )
+from robot_ik.ik.tasks import StackedPositionTask
 from robot_ik.mocap.filters import (
     OneEuroFilter,
     QuaternionOneEuroFilter,
@@ -492,9 +493,11 @@ class Retargeter:
                 gains[jt.name] = mapping.posture_gains.get(jt.name, mapping.posture_default_gain)
         for j in mapping.posture_gains:
             robot.joint(j)  # unknown names raise, listing the joints
+        positions = [t for _, t in self._pos_tasks]
         self._tasks: list[Task] = [
             *(t for _, t in self._pose_tasks),
-            *(t for _, t in self._pos_tasks),
+            # One task for the position keypoints: the same rows, one call per evaluation.
+            *([StackedPositionTask(positions)] if len(positions) > 1 else positions),
             *(t for _, t in self._ori_tasks),
         ]
         if self.direction_task is not None:
