@@ -328,6 +328,25 @@ class Robot:
         except (KeyError, TypeError):
             raise UnknownNameError("frame", str(frame), self._frames) from None
 
+    def point_on_body(
+        self, frame: str | Frame, offset: ArrayLike | None = None
+    ) -> tuple[int, FloatArray]:
+        """The body a point of ``frame`` (its origin, or ``offset`` [m] in its axes) is
+        fixed on, and the point in that body's frame (3,) [m]: a site's point is moved
+        through the site's placement on its body (what compiled code gathers from
+        ``data.xpos`` / ``data.xmat`` alone).
+
+        Raises:
+            UnknownNameError: listing the frame names.
+        """
+        f = self.frame(frame)
+        c = np.zeros(3) if offset is None else np.array(offset, dtype=float).reshape(3)
+        if f.kind == "site":
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, self.model.site_quat[f.id])
+            c = self.model.site_pos[f.id] + rot.reshape(3, 3) @ c
+        return f.body_id, c
+
     def frame_dofs(self, frame: str | Frame) -> tuple[int, ...]:
         """Velocity coordinates (Jacobian columns) that can move ``frame``, ascending:
         the dofs of the frame's body and of all its ancestors."""

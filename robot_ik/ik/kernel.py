@@ -41,7 +41,10 @@ __all__ = [
     "RULE_DLS",
     "RULE_PINV",
     "advance",
+    "body_points",
     "clip_into",
+    "direction_error",
+    "direction_jacobian",
     "normal_solve",
     "points_error",
     "pose_axes_error",
@@ -442,28 +445,83 @@ def pose_axes_jacobian(J6, rot, wp, wr, J):
 
 
 @njit(cache=True)
-def points_error(xpos, xmat, bodies, local, goals, wrows, points, e):
-    """The stacked position error of points fixed on bodies: ``p_i = x_b + R_b c_i`` with
-    ``x_b`` = ``xpos[bodies[i]]``, flat ``R_b`` = ``xmat[bodies[i]]`` and ``c_i`` =
-    ``local[i]`` [m], written into ``points`` (n, 3); ``e[3i:3i+3] = w (p_i - goals[i])``
-    with ``w`` = ``wrows[3i]``.
-
-    Returns:
-        the largest ``‖p_i - goals[i]‖`` [m].
-    """
-    worst = 0.0
+def body_points(xpos, xmat, bodies, local, points):
+    """``points[i] = x_b + R_b c_i`` (n, 3) [m]: points fixed on bodies, with ``x_b`` =
+    ``xpos[bodies[i]]``, flat ``R_b`` = ``xmat[bodies[i]]`` and ``c_i`` = ``local[i]``."""
     for i in range(bodies.shape[0]):
         b = bodies[i]
-        s = 0.0
         for r in range(3):
-            p = xpos[b, r] + (
+            points[i, r] = xpos[b, r] + (
                 xmat[b, 3 * r] * local[i, 0]
                 + xmat[b, 3 * r + 1] * local[i, 1]
                 + xmat[b, 3 * r + 2] * local[i, 2]
             )
-            points[i, r] = p
-            d = p - goals[i, r]
+
+
+@njit(cache=True)
+def points_error(xpos, xmat, bodies, local, goals, wrows, points, e):
+    """The stacked position error of points fixed on bodies (:func:`body_points`,
+    written into ``points``): ``e[3i:3i+3] = w (p_i - goals[i])`` with ``w`` =
+    ``wrows[3i]``.
+
+    Returns:
+        the largest ``‖p_i - goals[i]‖`` [m].
+    """
+    body_points(xpos, xmat, bodies, local, points)
+    worst = 0.0
+    for i in range(bodies.shape[0]):
+        s = 0.0
+        for r in range(3):
+            d = points[i, r] - goals[i, r]
             e[3 * i + r] = wrows[3 * i + r] * d
             s += d * d
         worst = max(worst, s)
     return math.sqrt(worst)
+
+
+@njit(cache=True)
+def direction_error(points, ends, goal, active, weights, n, length, e):
+    """The rows ``e_s = w_s (n_s - u_s)`` (3 per segment) of segments ``s`` from point
+    ``ends[s, 0]`` to ``ends[s, 1]`` of ``points`` (n, 3) [m]: ``n_s`` their unit
+    directions (written into ``n``, the lengths [m] into ``length``), ``u_s`` = ``goal[s]``,
+    ``w_s`` = ``weights[s]``; zero rows where ``active[s]`` is false."""
+    for s in range(ends.shape[0]):
+        a, b = ends[s, 0], ends[s, 1]
+        dx, dy, dz = (
+            points[b, 0] - points[a, 0],
+            points[b, 1] - points[a, 1],
+            points[b, 2] - points[a, 2],
+        )
+        L = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+        length[s] = L
+        n[s, 0], n[s, 1], n[s, 2] = dx / L, dy / L, dz / L
+        w = weights[s]
+        for r in range(3):
+            e[3 * s + r] = w * (n[s, r] - goal[s, r]) if active[s] else 0.0
+
+
+@njit(cache=True)
+def direction_jacobian(JP, ends, n, length, weights, active, J):
+    """The Jacobian (3 S, nv) of :func:`direction_error` into ``J`` from the points'
+    Jacobians ``JP`` (n, 3, nv): ``w_s (I - n_s n_sᵀ) (J_b - J_a) / ‖d_s‖``."""
+    nv = JP.shape[2]
+    proj = np.empty((3, 3))
+    for s in range(ends.shape[0]):
+        a, b = ends[s, 0], ends[s, 1]
+        if not active[s]:
+            for r in range(3):
+                for j in range(nv):
+                    J[3 * s + r, j] = 0.0
+            continue
+        k = weights[s] / length[s]
+        for r in range(3):
+            for c in range(3):
+                proj[r, c] = ((1.0 if r == c else 0.0) - n[s, r] * n[s, c]) * k
+        for j in range(nv):
+            d0, d1, d2 = (
+                JP[b, 0, j] - JP[a, 0, j],
+                JP[b, 1, j] - JP[a, 1, j],
+                JP[b, 2, j] - JP[a, 2, j],
+            )
+            for r in range(3):
+                J[3 * s + r, j] = proj[r, 0] * d0 + proj[r, 1] * d1 + proj[r, 2] * d2

@@ -589,18 +589,8 @@ class StackedPositionTask(Task):
 
     def _points(self, robot: Robot) -> tuple[IntArray, FloatArray]:
         """Each point as its body and a constant point in that body's frame [m]."""
-        m = robot.model
-        bodies, local = [], []
-        for t in self.tasks:
-            f = robot.frame(t.frame or "")
-            c = np.zeros(3) if t.offset is None else t.offset.copy()
-            if f.kind == "site":  # a site is a fixed point and rotation on its body
-                rot = np.empty(9)
-                mujoco.mju_quat2Mat(rot, m.site_quat[f.id])
-                c = m.site_pos[f.id] + rot.reshape(3, 3) @ c
-            bodies.append(f.body_id)
-            local.append(c)
-        return np.array(bodies, dtype=np.int64), np.array(local)
+        placed = [robot.point_on_body(t.frame or "", t.offset) for t in self.tasks]
+        return np.array([b for b, _ in placed], dtype=np.int64), np.array([c for _, c in placed])
 
     def write_error(self, robot: Robot, e: FloatArray) -> tuple[float, float]:
         return self.error_writer(robot, e)()

@@ -19,7 +19,8 @@ retargeting"), here as least-squares rows beside the position keypoints.
 All segments are one task: every distinct end point's Jacobian is computed once per
 evaluation (an elbow ends the upper arm and starts the forearm). The error needs only
 the points' positions; their Jacobians are computed when the solver asks for the
-Jacobian (not on the trial points of a line search).
+Jacobian (not on the trial points of a line search). The arithmetic of both is compiled
+(:func:`robot_ik.ik.kernel.direction_error`, :func:`~robot_ik.ik.kernel.direction_jacobian`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError
+from robot_ik.ik import kernel
 from robot_ik.ik.tasks import ErrorWriter, JacobianWriter, Task
 from robot_ik.robot import Robot
 
@@ -137,60 +139,30 @@ class DirectionTask(Task):
     def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
         sc = self._scratch_for(robot)
         data = robot.data
-        P, R, n, length, E = sc.P, sc.R, sc.n, sc.length, sc.E
-        site_cols, site_ids, body_cols, body_ids = sc.sites
-        off_cols, offsets = sc.off_cols, sc.offsets
-        a, b = self._ends[:, 0], self._ends[:, 1]
+        bodies, local, P, n, length = sc.bodies, sc.local, sc.P, sc.n, sc.length
+        ends, goal = self._ends, self._goal
+        body_points, rows = kernel.body_points, kernel.direction_error
 
         def write() -> tuple[float, float]:
-            row_w = sc.row_w  # weight and scales, read live
-            if len(site_cols):
-                P[site_cols] = data.site_xpos[site_ids]
-            if len(body_cols):
-                P[body_cols] = data.xpos[body_ids]
-            if len(off_cols):  # points off their frames' origins: their frames' axes too
-                if len(site_cols):
-                    R[site_cols] = data.site_xmat[site_ids]
-                if len(body_cols):
-                    R[body_cols] = data.xmat[body_ids]
-                P[off_cols] += np.einsum(
-                    "kij,kj->ki", R[off_cols].reshape(-1, 3, 3), offsets[off_cols]
-                )
-            d = P[b] - P[a]
-            length[:] = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-9)
-            np.divide(d, length[:, None], out=n)
-            np.subtract(n, self._goal, out=E)
-            np.multiply(E, row_w, out=E)
-            E[~self._active] = 0.0
-            e[:] = E.reshape(-1)
+            body_points(data.xpos, data.xmat, bodies, local, P)
+            rows(P, ends, goal, self._active, sc.weights(), n, length, e)
             return 0.0, 0.0
 
         return write
 
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
         sc = self._scratch_for(robot)
-        m, data, nv = robot.model, robot.data, robot.nv
-        n, length, JP, dJ = sc.n, sc.length, sc.JP, sc.dJ
-        a, b = self._ends[:, 0], self._ends[:, 1]
-        rows = [sc.P[k] for k in range(len(JP))]  # views: no row indexing per call
-        jacs = [JP[k] for k in range(len(JP))]
-        point_bodies = sc.jac_bodies
-        JS = J.reshape(-1, 3, nv)
-        views = np.shares_memory(JS, J)
-        if not views:  # a buffer that does not reshape in place: write through a copy
-            JS = np.zeros((len(a), 3, nv))
-        eye, mj_jac = np.eye(3), mujoco.mj_jac
+        m, data = robot.model, robot.data
+        n, length, JP, ends = sc.n, sc.length, sc.JP, self._ends
+        blocks = list(
+            zip([JP[k] for k in range(len(JP))], list(sc.P), sc.bodies.tolist(), strict=True)
+        )
+        mj_jac, rows = mujoco.mj_jac, kernel.direction_jacobian
 
         def write() -> None:
-            for k, body in enumerate(point_bodies):  # the points of the last error
-                mj_jac(m, data, jacs[k], None, rows[k], body)
-            proj = eye - n[:, :, None] * n[:, None, :]
-            proj *= (sc.row_w[:, 0] / length)[:, None, None]
-            np.subtract(JP.take(b, axis=0), JP.take(a, axis=0), out=dJ)
-            np.matmul(proj, dJ, out=JS)
-            JS[~self._active] = 0.0
-            if not views:
-                J[:] = JS.reshape(-1, nv)
+            for jac, point, body in blocks:  # the points of the last error
+                mj_jac(m, data, jac, None, point, body)
+            rows(JP, ends, n, length, sc.weights(), self._active, J)
 
         return write
 
@@ -205,33 +177,28 @@ class DirectionTask(Task):
 
 
 class _Scratch:
-    """What a direction task's two writers share for one robot: the points' positions
-    and Jacobians, the segments' unit directions and lengths, and the index arrays."""
+    """What a direction task's two writers share for one robot: each point's body and
+    its place on it, the points' positions and Jacobians, the segments' unit directions
+    and lengths."""
 
     def __init__(self, robot: Robot, task: DirectionTask) -> None:
         self.robot, self.task = robot, task
-        frames = [robot.frame(f) for f, _ in task.points]
-        n_pts, n_seg, nv = len(frames), task.num_segments, robot.nv
-        sites = [k for k, fr in enumerate(frames) if fr.kind == "site"]
-        bodies = [k for k, fr in enumerate(frames) if fr.kind != "site"]
-        self.sites = (
-            np.array(sites, int),
-            np.array([frames[k].id for k in sites], int),
-            np.array(bodies, int),
-            np.array([frames[k].id for k in bodies], int),
-        )
-        self.offsets = np.array([(0.0, 0.0, 0.0) if o is None else o for _, o in task.points])
-        self.off_cols = np.flatnonzero(np.any(self.offsets != 0.0, axis=1))
-        self.jac_bodies = [fr.body_id for fr in frames]
+        placed = [robot.point_on_body(f, o) for f, o in task.points]
+        n_pts, n_seg, nv = len(placed), task.num_segments, robot.nv
+        self.bodies = np.array([b for b, _ in placed], dtype=np.int64)
+        self.local = np.array([c for _, c in placed])
         self.P = np.zeros((n_pts, 3))
-        self.R = np.zeros((n_pts, 9))
         self.JP = np.zeros((n_pts, 3, nv))
-        self.dJ = np.zeros((n_seg, 3, nv))
         self.n = np.zeros((n_seg, 3))
         self.length = np.ones(n_seg)
-        self.E = np.zeros((n_seg, 3))
+        self._weights: tuple[float, FloatArray, FloatArray] = (-1.0, task.scales, task.scales)
 
-    @property
-    def row_w(self) -> FloatArray:
-        """``(S, 1)`` the weight and the per-segment scales, folded into one factor."""
-        return (self.task.weight * self.task.scales)[:, None]
+    def weights(self) -> FloatArray:
+        """``(S,)`` the weight and the per-segment scales, folded into one factor (read
+        live, recomputed when either changed)."""
+        w, scales, out = self._weights
+        task = self.task
+        if w != task.weight or scales is not task.scales:
+            out = task.weight * task.scales
+            self._weights = (task.weight, task.scales, out)
+        return out
