@@ -40,13 +40,14 @@ each leg, each arm, the trunk).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from robot_ik.errors import InputError, UnknownNameError
+from robot_ik.ik import kernel
 from robot_ik.ik.tasks import ErrorWriter, JacobianWriter, Task
 from robot_ik.robot import Robot
 
@@ -369,29 +370,35 @@ class CollisionAvoidanceTask(Task):
         return write
 
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
-        """The rows' Jacobians at the witness points of the last :meth:`error_writer`."""
+        """The rows' Jacobians at the witness points of the last :meth:`error_writer`
+        (their arithmetic compiled: :func:`robot_ik.ik.kernel.distance_rows`)."""
         sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
         bodies, groups, ft, hits, slopes = sc.bodies, sc.groups, sc.ft, sc.hits, sc.slopes
-        jac = np.zeros((6, robot.nv))  # rows 0-2 at a's witness point, 3-5 at b's
-        mj_jac, sqrt = mujoco.mj_jac, math.sqrt
+        k, nv = self.max_active, robot.nv
+        JW = np.zeros((k, 6, nv))  # per row: J_a (rows 0-2) and J_b (3-5) at the witnesses
+        jw = [(JW[r, :3], JW[r, 3:]) for r in range(k)]
+        ends = [(ft[i, :3], ft[i, 3:]) for i in range(len(ft))]  # each pair's witnesses
+        idx, dist = np.zeros(k, dtype=np.int64), np.zeros(k)
+        row_groups, slope_rows = np.zeros(k, dtype=np.int64), np.zeros(k)
+        ones = np.ones((1, nv))
+        pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        mj_jac, rows = mujoco.mj_jac, kernel.distance_rows
 
         def write() -> None:
-            J[:] = 0.0
-            for r, (dist, i) in enumerate(hits):
-                p = ft[i]
-                n = _normal(data, self.pairs[i], p, dist, sqrt)
-                mj_jac(m, data, jac[:3], None, p[:3], bodies[i][0])
-                mj_jac(m, data, jac[3:], None, p[3:], bodies[i][1])
-                np.dot(n, jac, out=J[r])
-                J[r] *= slopes[r]
+            h = len(hits)
             cs = self.column_scale
-            if cs is not None and hits:
-                if cs.ndim == 1:
-                    np.multiply(J, cs, out=J)
-                else:
-                    for r, (_, i) in enumerate(hits):
-                        J[r] *= cs[groups[i]]
+            per_group = cs is not None and cs.ndim == 2
+            for r, (d, i) in enumerate(hits):
+                ja, jb = jw[r]
+                pa, pb = ends[i]
+                ba, bb = bodies[i]
+                mj_jac(m, data, ja, None, pa, ba)
+                mj_jac(m, data, jb, None, pb, bb)
+                idx[r], dist[r], slope_rows[r] = i, d, slopes[r]
+                row_groups[r] = groups[i] if per_group else 0
+            scale = ones if cs is None else (cs if per_group else cs.reshape(1, -1))
+            rows(JW, ft, pairs, idx[:h], dist, slope_rows, data.geom_xpos, scale, row_groups, J)
 
         return write
 
@@ -435,26 +442,3 @@ def _penetrating_row(w: float, at_contact: float, p: float, gain: float) -> tupl
     if p < r:
         return w * (at_contact + p + k * p * p / (2.0 * r)), -w * (1.0 + k * p / r)
     return w * (at_contact + p + k * (p - 0.5 * r)), -w * gain
-
-
-def _normal(
-    data: mujoco.MjData,
-    pair: IntArray,
-    pts: FloatArray,
-    dist: float,
-    sqrt: Callable[[float], float] = math.sqrt,
-) -> FloatArray:
-    """``[-n, n]`` (6,) with ``n`` the unit normal from geom a to geom b: along the
-    witness points, flipped when the geoms penetrate; the centres' direction when the
-    points coincide. Dotted with the stacked witness-point Jacobians ``[J_a; J_b]`` it
-    gives ``nᵀ (J_b - J_a)``."""
-    x0, y0, z0, x1, y1, z1 = pts.tolist()
-    vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
-    norm = sqrt(vx * vx + vy * vy + vz * vz)
-    if norm > 1e-9:
-        s = (1.0 if dist >= 0 else -1.0) / norm
-    else:
-        vx, vy, vz = (data.geom_xpos[pair[1]] - data.geom_xpos[pair[0]]).tolist()
-        s = 1.0 / max(sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
-    vx, vy, vz = vx * s, vy * s, vz * s
-    return np.array([-vx, -vy, -vz, vx, vy, vz])

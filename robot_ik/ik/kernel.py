@@ -45,6 +45,7 @@ __all__ = [
     "clip_into",
     "direction_error",
     "direction_jacobian",
+    "distance_rows",
     "normal_solve",
     "points_error",
     "pose_axes_error",
@@ -525,3 +526,41 @@ def direction_jacobian(JP, ends, n, length, weights, active, J):
             )
             for r in range(3):
                 J[3 * s + r, j] = proj[r, 0] * d0 + proj[r, 1] * d1 + proj[r, 2] * d2
+
+
+@njit(cache=True)
+def distance_rows(JW, witness, pairs, hits, dist, slopes, geom_xpos, scale, groups, J):
+    """The Jacobian rows of pair distances (:mod:`robot_ik.ik.collision`) into ``J``
+    (rows past the hits zeroed): row ``r``, of pair ``i = hits[r]``, is ``slopes[r] nᵀ
+    (J_b - J_a)`` times the column factors ``scale[groups[r]]`` (nv,), with ``JW[r]`` =
+    ``[J_a; J_b]`` (6, nv) the Jacobians of the pair's witness points ``witness[i]`` =
+    ``(p_a, p_b)`` [m] and ``n`` the unit normal from geom a to geom b (``pairs[i]``):
+    along the witness points, flipped when the pair penetrates (``dist[r] < 0``), along
+    the geoms' centres (``geom_xpos``) when the points coincide."""
+    nv = J.shape[1]
+    for r in range(J.shape[0]):
+        for j in range(nv):
+            J[r, j] = 0.0
+    for r in range(hits.shape[0]):
+        i = hits[r]
+        vx = witness[i, 3] - witness[i, 0]
+        vy = witness[i, 4] - witness[i, 1]
+        vz = witness[i, 5] - witness[i, 2]
+        norm = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if norm > 1e-9:
+            s = (1.0 if dist[r] >= 0 else -1.0) / norm
+        else:
+            a, b = pairs[i, 0], pairs[i, 1]
+            vx = geom_xpos[b, 0] - geom_xpos[a, 0]
+            vy = geom_xpos[b, 1] - geom_xpos[a, 1]
+            vz = geom_xpos[b, 2] - geom_xpos[a, 2]
+            s = 1.0 / max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
+        vx, vy, vz = vx * s, vy * s, vz * s
+        g = groups[r]
+        for j in range(nv):
+            d = (
+                vx * (JW[r, 3, j] - JW[r, 0, j])
+                + vy * (JW[r, 4, j] - JW[r, 1, j])
+                + vz * (JW[r, 5, j] - JW[r, 2, j])
+            )
+            J[r, j] = d * slopes[r] * scale[g, j]
