@@ -41,6 +41,8 @@ __all__ = [
     "RULE_DLS",
     "RULE_PINV",
     "advance",
+    "axes_error",
+    "axes_jacobian",
     "body_points",
     "clip_into",
     "direction_error",
@@ -564,3 +566,34 @@ def distance_rows(JW, witness, pairs, hits, dist, slopes, geom_xpos, scale, grou
                 + vz * (JW[r, 5, j] - JW[r, 2, j])
             )
             J[r, j] = d * slopes[r] * scale[g, j]
+
+
+@njit(cache=True)
+def axes_error(rot, goal, w, e):
+    """The two-axis orientation error (Zhao & Badler 1994) ``e = [w (r_x - r_x^g); w (r_y
+    - r_y^g)]`` (6,) from the frame's flat rotation ``rot`` (9,) and the flat goal
+    matrix ``goal`` (9,).
+
+    Returns:
+        the angle between R and R_g [rad].
+    """
+    c = -1.0
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        e[r] = w * (rot[3 * r] - goal[3 * r])
+        e[3 + r] = w * (rot[3 * r + 1] - goal[3 * r + 1])
+    for i in range(9):
+        c += rot[i] * goal[i]
+    return math.acos(min(1.0, max(-1.0, 0.5 * c)))
+
+
+@njit(cache=True)
+def axes_jacobian(Jr, rot, w, J):
+    """The Jacobian (6, nv) of :func:`axes_error` into ``J`` from the frame's rotation
+    Jacobian ``Jr`` (3, nv): ``w K J_ω`` with ``K = -[[r_x]×; [r_y]×]``."""
+    for j in range(Jr.shape[1]):
+        w0, w1, w2 = Jr[0, j], Jr[1, j], Jr[2, j]
+        for a in range(2):  # a = 0: the x axis, 1: the y axis
+            r0, r1, r2 = rot[a], rot[3 + a], rot[6 + a]
+            J[3 * a, j] = w * (r2 * w1 - r1 * w2)
+            J[1 + 3 * a, j] = w * (r0 * w2 - r2 * w0)
+            J[2 + 3 * a, j] = w * (r1 * w0 - r0 * w1)

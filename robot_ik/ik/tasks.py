@@ -734,6 +734,30 @@ class OrientationTask(_GoalRotation, Task):
     def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
         _orientation_jacobian(robot, self, self._goal, self.form, J, self._weight)
 
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        if self.form != "axes":
+            return partial(self.write_error, robot, e)
+        rot, goal = robot.frame_view(self.frame or "").rotation, self._goal[:9]
+        error = kernel.axes_error
+
+        def write() -> tuple[float, float]:  # one compiled call on views
+            return 0.0, error(rot, goal, self._weight, e)
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        if self.form != "axes":
+            return partial(self.write_jacobian, robot, J)
+        v = robot.frame_view(self.frame or "")
+        rot, Jr = v.rotation, np.zeros((3, robot.nv))
+        weigh = kernel.axes_jacobian
+
+        def write() -> None:
+            v.jacobian(None, Jr)
+            weigh(Jr, rot, self._weight, J)
+
+        return write
+
 
 class PoseTask(_GoalRotation, Task):
     """Position and orientation of one frame, weighted by ``omega``.
