@@ -641,3 +641,24 @@ def test_a_handed_over_result_equals_the_constructed_one_and_is_read_only() -> N
     view = IKResult.handed_over(base[:3], False, 0.0, 0.0, 0, "dls", 0.0)
     base[0] = 7.0  # the caller's buffer changes; the result does not
     assert view.q[0] == 0.0 and not view.q.flags.writeable
+
+
+def test_a_solve_keeps_its_start_rows_when_asked(arm6: Robot) -> None:
+    """keep_start_rows: a solve that steps leaves its start and the rows there (what a
+    re-solve from the same start reuses); one that ends at its start keeps nothing."""
+    rng = np.random.default_rng(9)
+    q0 = arm6.random_q(rng, margin=0.5)
+    p, quat = _reachable_pose(arm6, "tool", rng, q0, 0.3)
+    problem = build_problem(arm6, [PoseTask("tool", p, quat)], q0=q0)
+    kept_q, kept_e, kept_J = problem.keep_start_rows()
+    assert np.isnan(kept_q).all()
+    res = solve_problem(problem, pos_tol=1e-6, rot_tol=1e-5)
+    assert res.iterations > 0
+    e, J = problem.evaluate(q0)
+    np.testing.assert_array_equal(kept_q, q0)
+    np.testing.assert_array_equal(kept_e, e)
+    np.testing.assert_array_equal(kept_J, J)
+    problem.q0 = res.q  # converged there: no step, nothing new kept
+    kept_q[:] = -1.0
+    assert solve_problem(problem, pos_tol=1e-3, rot_tol=1e-2).iterations == 0
+    assert (kept_q == -1.0).all()

@@ -154,6 +154,7 @@ class Loop:
         """The local solve from ``q0`` (see :func:`iterate` for the arguments)."""
         (max_step, settled, patience, settle_tol), (e, ev, jac) = self._bound
         advance, frame_tasks = self.advance, self.problem.frame_tasks
+        keep = self.problem.start_rows  # the start's rows, for a caller that asked
         settling = settle_tol is not None and max_iter >= 2
         limit = max_iter - 1 if settling else max_iter
         before = -1.0  # the best cost before the settle step (-1: not taken yet)
@@ -188,6 +189,9 @@ class Loop:
                     q = best_q
                     ev(q)
             jac()
+            if keep is not None:
+                keep[0][:], keep[1][:], keep[2][:] = q, e, self.problem.primary.J
+                keep = None
             nxt = advance(q, max_step)
             if nxt is None:  # NaN or inf: never take the step
                 break

@@ -201,6 +201,10 @@ class IKProblem:
         self.secondary_stack = TaskStack(robot, secondary, self.active_dofs) if secondary else None
         self.frame_tasks = any(t.frame is not None for t in tasks)
         self.seed_tables: dict[tuple[str, ...], tuple[FloatArray, FloatArray, FloatArray]] = {}
+        #: ``(q, e, J)`` buffers that the loop fills with the start of each solve that
+        #: takes a step (the start, the error and the full Jacobian there), or ``None``
+        #: (:meth:`keep_start_rows`).
+        self.start_rows: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self._dq_full = np.zeros(robot.nv)
         self._theta_full = np.zeros(robot.nv)
         self._index = active_index(self.active_dofs)  # a slice where the dofs are a range
@@ -228,6 +232,20 @@ class IKProblem:
         #: buffers (what the solvers' loop calls).
         self.errors_at: Callable[[FloatArray], tuple[float, float]] = errors_at
         self.jacobian_here: Callable[[], None] = jacobian
+
+    def keep_start_rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Have every later solve keep its start ``q`` (nq,), the primary error (m,) and
+        the full Jacobian (m, nv) there in :attr:`start_rows` (a caller that solves
+        again from the same start reuses them instead of evaluating them twice); returns
+        the buffers. A solve that ends at its start keeps nothing (``q`` stays the last
+        one kept)."""
+        if self.start_rows is None:
+            self.start_rows = (
+                np.full(self.robot.nq, np.nan),
+                np.zeros_like(self.primary.e),
+                np.zeros_like(self.primary.J),
+            )
+        return self.start_rows
 
     # ------------------------------------------------------------ inspection
     @property

@@ -518,6 +518,7 @@ class Retargeter:
         self._lower0 = robot.lower.copy()
         self._upper0 = robot.upper.copy()
         self._problem = build_problem(robot, self._tasks, q0=self.calibration.q_ref)
+        self._problem.keep_start_rows()  # for the bounded steps from the same start
         # One solve with a settle step where the method has one, else two solves.
         self._settle_step = "settle_tol" in method_options(self.method)
         # The prepared solves of the problem, per settings (:meth:`_solver`).
@@ -1043,7 +1044,8 @@ class Retargeter:
     def _bounded_steps(self, q_prev: FloatArray, lim: float | FloatArray) -> FloatArray:
         """``refine_iter`` Gauss-Newton steps from ``q_prev`` with every scalar joint
         within ``q_prev ± lim`` (and its range): box-constrained least squares
-        (:func:`~robot_ik.retarget.boxlsq.box_lsq`), the free base unbounded."""
+        (:func:`~robot_ik.retarget.boxlsq.box_lsq`), the free base unbounded. The first
+        step takes the rows at ``q_prev`` that the frame's solve from there kept."""
         robot, prob = self.robot, self._problem
         sq, sv = self._scalar_q, self._scalar_v
         lo_q = np.maximum(self._lower0[sq], q_prev[sq] - lim)
@@ -1051,8 +1053,12 @@ class Retargeter:
         q = q_prev.copy()
         lo = np.full(robot.nv, -np.inf)
         hi = np.full(robot.nv, np.inf)
-        for _ in range(self.refine_iter):
-            e, J = prob.evaluate(q)
+        start_q, start_e, start_J = prob.keep_start_rows()
+        for k in range(self.refine_iter):
+            if k == 0 and np.array_equal(start_q, q):
+                e, J = start_e, start_J  # the frame's solve started here: its rows
+            else:
+                e, J = prob.evaluate(q)
             lo[sv] = lo_q - q[sq]
             hi[sv] = hi_q - q[sq]
             dq = box_lsq(J, e, np.minimum(lo, 0.0), np.maximum(hi, 0.0), damping=1e-6)
