@@ -44,6 +44,7 @@ __all__ = [
     "axes_error",
     "axes_jacobian",
     "body_points",
+    "box_lsq",
     "clip_into",
     "direction_error",
     "direction_jacobian",
@@ -597,3 +598,108 @@ def axes_jacobian(Jr, rot, w, J):
             J[3 * a, j] = w * (r2 * w1 - r1 * w2)
             J[1 + 3 * a, j] = w * (r0 * w2 - r2 * w0)
             J[2 + 3 * a, j] = w * (r1 * w0 - r0 * w1)
+
+
+@njit(cache=True)
+def _spd_solve(A, rhs, W, x):
+    """``A x = rhs`` for a symmetric positive definite ``A``: Cholesky, LU where rounding
+    leaves ``A`` not quite positive definite (as :func:`robot_ik.retarget.boxlsq.spd_solve`)."""
+    info, _ = _cholesky_solve(A, rhs, W, x)
+    if info != 0:
+        _lu_solve(A, rhs, W, x)
+
+
+@njit(cache=True)
+def _box_free_move(H, g, lo, hi, fixed, x, A, rhs, W, xs):
+    """One free move of :func:`box_lsq`: the minimizer over the free variables with the
+    fixed ones held, taken as far as the box allows; returns whether a bound blocked it
+    (and that variable is fixed now)."""
+    n = x.shape[0]
+    free = np.empty(n, dtype=np.int64)
+    nf = 0
+    for i in range(n):
+        if not fixed[i]:
+            free[nf] = i
+            nf += 1
+    if nf == 0:
+        return False
+    for a in range(nf):
+        i = free[a]
+        t = g[i]
+        for k in range(n):
+            if fixed[k]:
+                t += H[i, k] * x[k]
+        rhs[a] = -t
+        for b in range(nf):
+            A[a, b] = H[i, free[b]]
+    _spd_solve(A[:nf, :nf], rhs[:nf], W[:nf, :nf], xs[:nf])
+    big = 0.0
+    for a in range(nf):
+        xs[a] -= x[free[a]]  # the move d
+        big = max(big, abs(xs[a]))
+    if not big > 1e-14:
+        return False
+    jmin, tmin = -1, math.inf
+    for a in range(nf):
+        i, d = free[a], xs[a]
+        t = (hi[i] - x[i]) / d if d > 0 else ((lo[i] - x[i]) / d if d < 0 else math.inf)
+        if t < tmin:
+            jmin, tmin = a, t
+    alpha = min(1.0, tmin)
+    for a in range(nf):
+        x[free[a]] += alpha * xs[a]
+    if alpha < 1.0:
+        i = free[jmin]
+        x[i] = hi[i] if xs[jmin] > 0 else lo[i]
+        fixed[i] = True
+        return True
+    return False
+
+
+@njit(cache=True)
+def box_lsq(J, e, lo, hi, damping, cap, x):
+    """``x = argmin ‖J x + e‖² + λ‖x‖²`` over ``lo ≤ x ≤ hi`` (``lo ≤ 0 ≤ hi``) by the
+    primal active-set method (:func:`robot_ik.retarget.boxlsq.box_lsq` describes it),
+    at most ``cap`` active-set changes, written into ``x`` (n,)."""
+    n = J.shape[1]
+    H = J.T @ J
+    for i in range(n):
+        H[i, i] += damping
+    g = J.T @ e
+    W, A = np.empty((n, n)), np.empty((n, n))
+    rhs, xs = np.empty(n), np.empty(n)
+    for i in range(n):
+        rhs[i] = -g[i]
+    _spd_solve(H, rhs, W, x)
+    fixed = np.zeros(n, dtype=np.bool_)
+    out = False
+    for i in range(n):
+        if x[i] < lo[i] or x[i] > hi[i]:
+            fixed[i] = True
+            out = True
+            x[i] = min(max(x[i], lo[i]), hi[i])
+    if not out:
+        return
+    for _ in range(cap):
+        if _box_free_move(H, g, lo, hi, fixed, x, A, rhs, W, xs):
+            continue
+        # No free move left: free the fixed variable whose multiplier has the wrong sign.
+        worst, k, anyfixed = -math.inf, 0, False
+        for i in range(n):
+            gi = g[i]
+            for j in range(n):
+                gi += H[i, j] * x[j]
+            w = 0.0
+            if fixed[i]:
+                anyfixed = True
+                if x[i] <= lo[i]:
+                    w -= gi
+                if x[i] >= hi[i]:
+                    w += gi
+            if w > worst:
+                worst, k = w, i
+        if not anyfixed or worst <= 1e-12:
+            break
+        fixed[k] = False
+    for i in range(n):
+        x[i] = min(max(x[i], lo[i]), hi[i])
