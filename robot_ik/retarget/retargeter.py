@@ -48,6 +48,7 @@ from robot_ik.ik import (
     PostureTask,
     Task,
     build_problem,
+    kernel,
     method_options,
     prepare_solve,
 )
@@ -176,34 +177,14 @@ def _frame_array_getter(
 ) -> Callable[[], FloatArray]:
     """A function returning ``(K, 3)`` current positions of the keypoint points (a frame
     and an optional offset in its axes [m]) from ``robot.data``."""
-    site_cols, site_ids, body_cols, body_ids = [], [], [], []
-    offsets = np.zeros((len(points), 3))
-    for k, (f, off) in enumerate(points):
-        fr = robot.frame(f)
-        if off is not None:
-            offsets[k] = off
-        if fr.kind == "site":
-            site_cols.append(k)
-            site_ids.append(fr.id)
-        else:
-            body_cols.append(k)
-            body_ids.append(fr.id)
-    sc, si = np.array(site_cols, int), np.array(site_ids, int)
-    bc, bi = np.array(body_cols, int), np.array(body_ids, int)
-    oc = np.flatnonzero(np.any(offsets != 0.0, axis=1))
+    placed = [robot.point_on_body(f, off) for f, off in points]
+    bodies = np.array([b for b, _ in placed], dtype=np.int64)
+    local = np.array([c for _, c in placed]).reshape(-1, 3)
     out = np.zeros((len(points), 3))
-    rot = np.zeros((len(points), 3, 3))
-    data = robot.data
+    data, gather = robot.data, kernel.body_points
 
     def get() -> FloatArray:
-        if len(sc):
-            out[sc] = data.site_xpos[si]
-            rot[sc] = data.site_xmat[si].reshape(-1, 3, 3)
-        if len(bc):
-            out[bc] = data.xpos[bi]
-            rot[bc] = data.xmat[bi].reshape(-1, 3, 3)
-        if len(oc):
-            out[oc] += np.einsum("kij,kj->ki", rot[oc], offsets[oc])
+        gather(data.xpos, data.xmat, bodies, local, out)
         return out
 
     return get
