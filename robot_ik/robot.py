@@ -347,6 +347,31 @@ class Robot:
             c = self.model.site_pos[f.id] + rot.reshape(3, 3) @ c
         return f.body_id, c
 
+    @property
+    def dof_chains(self) -> NDArray[np.int64]:
+        """``(nbody, depth)`` per body the dofs that move it, from its own last dof up
+        the tree (MuJoCo's ``dof_parentid`` chain, the order of ``mj_jac``), padded with
+        ``-1``; made once per robot (what compiled point Jacobians walk)."""
+        chains: NDArray[np.int64] | None = self.__dict__.get("_dof_chains")
+        if chains is None:
+            m = self.model
+            rows: list[list[int]] = []
+            for b in range(m.nbody):
+                while b and not m.body_dofnum[b]:
+                    b = int(m.body_parentid[b])
+                row: list[int] = []
+                i = int(m.body_dofadr[b] + m.body_dofnum[b] - 1) if b else -1
+                while i >= 0:
+                    row.append(i)
+                    i = int(m.dof_parentid[i])
+                rows.append(row)
+            depth = max(1, *(len(r) for r in rows))
+            chains = np.full((m.nbody, depth), -1, dtype=np.int64)
+            for b, row in enumerate(rows):
+                chains[b, : len(row)] = row
+            self.__dict__["_dof_chains"] = chains
+        return chains
+
     def frame_dofs(self, frame: str | Frame) -> tuple[int, ...]:
         """Velocity coordinates (Jacobian columns) that can move ``frame``, ascending:
         the dofs of the frame's body and of all its ancestors."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 from numba.core import types
@@ -203,3 +204,24 @@ def test_the_kernels_run_on_c_contiguous_float64_arrays_only() -> None:
         assert layouts, f
         assert all(layout == "C" for _, layout in layouts), (f, layouts)
         assert {dtype for dtype, _ in layouts} <= {"float64", "int64"}, (f, layouts)
+
+
+@pytest.mark.parametrize("name", ["g1", "toddlerbot", "so101"])
+def test_point_jacobians_equal_mujocos_mj_jac(name: str) -> None:
+    """One compiled call for many points gives mj_jac's Jacobian of each (every body,
+    points off their origins, a random pose)."""
+    robot = Robot.load(name)
+    m, d = robot.model, robot.data
+    rng = np.random.default_rng(7)
+    robot.set_q(
+        robot.clip_to_limits(robot.integrate(robot.q_neutral, rng.uniform(-1, 1, robot.nv)))
+    )
+    bodies = np.arange(m.nbody, dtype=np.int64)
+    points = d.xpos + rng.normal(0.0, 0.1, (m.nbody, 3))
+    out = np.full((m.nbody, 3, robot.nv), np.nan)
+    rootid = np.asarray(m.body_rootid, dtype=np.int64)
+    kernel.point_jacobians(d.cdof, d.subtree_com, rootid, robot.dof_chains, bodies, points, out)
+    ref = np.zeros((3, robot.nv))
+    for b in range(m.nbody):
+        mujoco.mj_jac(m, d, ref, None, points[b], b)
+        np.testing.assert_allclose(out[b], ref, rtol=0, atol=1e-12, err_msg=f"body {b}")

@@ -371,34 +371,30 @@ class CollisionAvoidanceTask(Task):
 
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
         """The rows' Jacobians at the witness points of the last :meth:`error_writer`
-        (their arithmetic compiled: :func:`robot_ik.ik.kernel.distance_rows`)."""
+        (one compiled call: :func:`robot_ik.ik.kernel.distance_rows`)."""
         sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
-        bodies, groups, ft, hits, slopes = sc.bodies, sc.groups, sc.ft, sc.hits, sc.slopes
+        groups, ft, hits, slopes = sc.groups, sc.ft, sc.hits, sc.slopes
         k, nv = self.max_active, robot.nv
         JW = np.zeros((k, 6, nv))  # per row: J_a (rows 0-2) and J_b (3-5) at the witnesses
-        jw = [(JW[r, :3], JW[r, 3:]) for r in range(k)]
-        ends = [(ft[i, :3], ft[i, 3:]) for i in range(len(ft))]  # each pair's witnesses
         idx, dist = np.zeros(k, dtype=np.int64), np.zeros(k)
         row_groups, slope_rows = np.zeros(k, dtype=np.int64), np.zeros(k)
         ones = np.ones((1, nv))
         pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
-        mj_jac, rows = mujoco.mj_jac, kernel.distance_rows
+        pair_bodies = np.asarray(m.geom_bodyid, dtype=np.int64)[pairs]
+        jac = (data.cdof, data.subtree_com, np.asarray(m.body_rootid, np.int64), robot.dof_chains)
+        rows = kernel.distance_rows
 
         def write() -> None:
             h = len(hits)
             cs = self.column_scale
             per_group = cs is not None and cs.ndim == 2
             for r, (d, i) in enumerate(hits):
-                ja, jb = jw[r]
-                pa, pb = ends[i]
-                ba, bb = bodies[i]
-                mj_jac(m, data, ja, None, pa, ba)
-                mj_jac(m, data, jb, None, pb, bb)
                 idx[r], dist[r], slope_rows[r] = i, d, slopes[r]
                 row_groups[r] = groups[i] if per_group else 0
             scale = ones if cs is None else (cs if per_group else cs.reshape(1, -1))
-            rows(JW, ft, pairs, idx[:h], dist, slope_rows, data.geom_xpos, scale, row_groups, J)
+            rows(jac, pair_bodies, ft, pairs, idx[:h], dist, slope_rows, data.geom_xpos, scale,
+                 row_groups, JW, J)  # fmt: skip
 
         return write
 
@@ -419,7 +415,6 @@ class _Scratch:
     def __init__(self, robot: Robot, task: CollisionAvoidanceTask) -> None:
         self.robot = robot
         self.pairs = task.pairs.tolist()
-        self.bodies = np.asarray(robot.model.geom_bodyid)[task.pairs].tolist()
         self.margins = task.margins.tolist()
         self.groups = task.groups.tolist()
         self.gains = task.penetration_gains.tolist()

@@ -50,6 +50,7 @@ __all__ = [
     "direction_jacobian",
     "distance_rows",
     "normal_solve",
+    "point_jacobians",
     "points_error",
     "pose_axes_error",
     "pose_axes_jacobian",
@@ -532,20 +533,31 @@ def direction_jacobian(JP, ends, n, length, weights, active, J):
 
 
 @njit(cache=True)
-def distance_rows(JW, witness, pairs, hits, dist, slopes, geom_xpos, scale, groups, J):
+def distance_rows(
+    jac, pair_bodies, witness, pairs, hits, dist, slopes, geom_xpos, scale, groups, JW, J
+):
     """The Jacobian rows of pair distances (:mod:`robot_ik.ik.collision`) into ``J``
     (rows past the hits zeroed): row ``r``, of pair ``i = hits[r]``, is ``slopes[r] nᵀ
-    (J_b - J_a)`` times the column factors ``scale[groups[r]]`` (nv,), with ``JW[r]`` =
-    ``[J_a; J_b]`` (6, nv) the Jacobians of the pair's witness points ``witness[i]`` =
-    ``(p_a, p_b)`` [m] and ``n`` the unit normal from geom a to geom b (``pairs[i]``):
+    (J_b - J_a)`` times the column factors ``scale[groups[r]]`` (nv,), with ``J_a``,
+    ``J_b`` the Jacobians (into ``JW[r]`` (6, nv)) of the pair's witness points
+    ``witness[i]`` = ``(p_a, p_b)`` [m] on its bodies ``pair_bodies[i]``
+    (:func:`point_jacobians`, with ``jac`` = ``(cdof, subtree_com, body_rootid,
+    chains)``) and ``n`` the unit normal from geom a to geom b (``pairs[i]``):
     along the witness points, flipped when the pair penetrates (``dist[r] < 0``), along
     the geoms' centres (``geom_xpos``) when the points coincide."""
     nv = J.shape[1]
     for r in range(J.shape[0]):
         for j in range(nv):
             J[r, j] = 0.0
+    cdof, subtree_com, body_rootid, chains = jac
     for r in range(hits.shape[0]):
         i = hits[r]
+        _point_jacobian(
+            cdof, subtree_com, body_rootid, chains, pair_bodies[i, 0], witness[i, :3], JW[r, :3]
+        )
+        _point_jacobian(
+            cdof, subtree_com, body_rootid, chains, pair_bodies[i, 1], witness[i, 3:], JW[r, 3:]
+        )
         vx = witness[i, 3] - witness[i, 0]
         vy = witness[i, 4] - witness[i, 1]
         vz = witness[i, 5] - witness[i, 2]
@@ -703,3 +715,35 @@ def box_lsq(J, e, lo, hi, damping, cap, x):
         fixed[k] = False
     for i in range(n):
         x[i] = min(max(x[i], lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _point_jacobian(cdof, subtree_com, body_rootid, chains, b, point, out):
+    """:func:`point_jacobians` of one point on body ``b`` into ``out`` (3, nv)."""
+    for r in range(3):
+        for j in range(out.shape[1]):
+            out[r, j] = 0.0
+    c = body_rootid[b]
+    ox = point[0] - subtree_com[c, 0]
+    oy = point[1] - subtree_com[c, 1]
+    oz = point[2] - subtree_com[c, 2]
+    for k in range(chains.shape[1]):
+        j = chains[b, k]
+        if j < 0:
+            break
+        wx, wy, wz = cdof[j, 0], cdof[j, 1], cdof[j, 2]
+        out[0, j] = cdof[j, 3] + (wy * oz - wz * oy)
+        out[1, j] = cdof[j, 4] + (wz * ox - wx * oz)
+        out[2, j] = cdof[j, 5] + (wx * oy - wy * ox)
+
+
+@njit(cache=True)
+def point_jacobians(cdof, subtree_com, body_rootid, chains, bodies, points, out):
+    """The world-aligned position Jacobians ``out[i]`` (3, nv) of the points ``points[i]``
+    [m] as points of the bodies ``bodies[i]``, MuJoCo's ``mj_jac`` for many points in one
+    call: over the dofs ``j`` of the body's chain (``chains[b]``, :attr:`Robot.dof_chains
+    <robot_ik.robot.Robot.dof_chains>`), ``J[:, j] = v_j + ω_j × (p - c)`` with ``(ω_j,
+    v_j)`` = ``cdof[j]`` and ``c`` the centre of mass of the body's kinematic tree (needs
+    ``mj_comPos`` after the kinematics)."""
+    for i in range(bodies.shape[0]):
+        _point_jacobian(cdof, subtree_com, body_rootid, chains, bodies[i], points[i], out[i])

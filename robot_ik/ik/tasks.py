@@ -531,8 +531,9 @@ class PositionTask(Task):
 class StackedPositionTask(Task):
     """Several :class:`PositionTask` as one task: the same rows in the same order (each
     member's ``w (p - p_g)``), written with one gather of the points from
-    ``data.xpos`` / ``data.xmat`` and one ``mj_jac`` per point, instead of a Python
-    call per task and evaluation (a whole-body retargeting problem tracks a dozen
+    ``data.xpos`` / ``data.xmat`` and the points' Jacobians in one compiled call
+    (:func:`robot_ik.ik.kernel.point_jacobians`), instead of Python calls per task and
+    evaluation (a whole-body retargeting problem tracks a dozen
     points).
 
     The members' goals become views of this task's goal buffer (``(n, 3)``), so each
@@ -620,13 +621,18 @@ class StackedPositionTask(Task):
 
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
         sc = self._scratch_for(robot)
-        m, d, P = robot.model, robot.data, sc.P
-        blocks = [(J[3 * i : 3 * i + 3], P[i], b) for i, b in enumerate(sc.bodies.tolist())]
-        mj_jac, mul = mujoco.mj_jac, np.multiply
+        m, d, P, bodies = robot.model, robot.data, sc.P, sc.bodies
+        rootid, chains = np.asarray(m.body_rootid, dtype=np.int64), robot.dof_chains
+        J3 = J.reshape(len(bodies), 3, robot.nv)
+        views = np.shares_memory(J3, J)
+        if not views:  # a buffer that does not reshape in place: write through a copy
+            J3 = np.zeros((len(bodies), 3, robot.nv))
+        jacobians, mul = kernel.point_jacobians, np.multiply
 
-        def write() -> None:
-            for rows, p, b in blocks:
-                mj_jac(m, d, rows, None, p, b)
+        def write() -> None:  # every point's mj_jac in one compiled call
+            jacobians(d.cdof, d.subtree_com, rootid, chains, bodies, P, J3)
+            if not views:
+                J[:] = J3.reshape(J.shape)
             if not sc.unit:
                 mul(J, sc.wrows[:, None], out=J)
 

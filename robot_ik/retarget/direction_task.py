@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -153,15 +152,12 @@ class DirectionTask(Task):
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
         sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
-        n, length, JP, ends = sc.n, sc.length, sc.JP, self._ends
-        blocks = list(
-            zip([JP[k] for k in range(len(JP))], list(sc.P), sc.bodies.tolist(), strict=True)
-        )
-        mj_jac, rows = mujoco.mj_jac, kernel.direction_jacobian
+        n, length, JP, ends, P, bodies = sc.n, sc.length, sc.JP, self._ends, sc.P, sc.bodies
+        rootid, chains = np.asarray(m.body_rootid, dtype=np.int64), robot.dof_chains
+        jacobians, rows = kernel.point_jacobians, kernel.direction_jacobian
 
-        def write() -> None:
-            for jac, point, body in blocks:  # the points of the last error
-                mj_jac(m, data, jac, None, point, body)
+        def write() -> None:  # the Jacobians of the points of the last error
+            jacobians(data.cdof, data.subtree_com, rootid, chains, bodies, P, JP)
             rows(JP, ends, n, length, sc.weights(), self._active, J)
 
         return write
