@@ -1048,3 +1048,29 @@ class PostureTask(Task):
             mujoco.mj_differentiatePos(robot.model, d, 1.0, self.target, robot.data.qpos)
             for b in blocks:
                 J[b, b] = sq[b, None] * so3_jacobian_inverse(d[b], 1.0)
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        m, qpos, diff, mul = robot.model, robot.data.qpos, mujoco.mj_differentiatePos, np.multiply
+
+        def write() -> tuple[float, float]:
+            target = self.target
+            if target is None or target.shape != (robot.nq,):
+                self.bind(robot)
+                target = self.target
+            sq, _ = self._rows(robot)
+            diff(m, e, 1.0, target, qpos)
+            mul(e, sq, out=e)
+            return 0.0, 0.0
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        written: list[object] = [None]  # the rows last written while they stay constant
+
+        def write() -> None:
+            sq, blocks = self._rows(robot)
+            if blocks or written[0] is not sq:  # the diagonal rows: rewritten on a change
+                self.write_jacobian(robot, J)
+                written[0] = None if blocks else sq
+
+        return write
