@@ -528,6 +528,15 @@ class Retargeter:
                 carry.append((k, w))
                 k, w = int(par[k]), 0.5 * w
             self._carry[i] = carry
+        # Per foot: the sole's up axis in its reference frame (row 2 of its rotation) and
+        # its points relative to the sole in the reference pose (what a pin places).
+        self._foot_refs = {
+            i: (
+                calibration.robot_rot[sole][2].copy(),
+                calibration.robot_pos[pts] - calibration.robot_pos[sole],
+            )
+            for i, _, sole, pts in self._feet
+        }
         self._point_cols = np.array(
             sorted({c for _, _, _, pts in self._feet for c in pts}), dtype=int
         )
@@ -674,7 +683,7 @@ class Retargeter:
         """Forget the live state: warm start, filters, contacts."""
         self._q: FloatArray | None = None
         self._t_prev: float | None = None
-        self._prev_sole: dict[int, FloatArray] = {}
+        self._prev_sole: dict[int, list[float]] = {}
         self._contact = [False] * len(self._feet)
         self._pin: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._release: dict[int, FloatArray] = {}
@@ -763,12 +772,14 @@ class Retargeter:
         for i, foot, sole, pts in self._feet:
             z = float(heights[i])
             prev = self._prev_sole.get(i)
-            speed = 0.0 if prev is None else float(np.hypot(*(xys[i] - prev))) / dt
-            self._prev_sole[i] = xys[i].copy()
+            xy = xys[i].tolist()
+            speed = 0.0 if prev is None else math.hypot(xy[0] - prev[0], xy[1] - prev[1]) / dt
+            self._prev_sole[i] = xy
             was = self._contact[i]
+            up_ref, rel = self._foot_refs[i]
             # The sole's tilt from level: a heel coming off the floor ends the contact.
-            up = R[sole] @ cal.robot_rot[sole].T[:, 2]
-            tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(up[2])))))
+            up_z = float(R[sole][2] @ up_ref)
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, up_z))))
             now = (
                 (z < h_off and speed < v_off and tilt < c.release_tilt)
                 if was
@@ -791,8 +802,7 @@ class Retargeter:
                 delta = pos - P[sole]
                 for k, w in self._carry[i]:
                     P[k] += w * delta
-                for p in pts:
-                    P[p] = pos + off @ (cal.robot_pos[p] - cal.robot_pos[sole])
+                P[pts] = pos + rel @ off.T
                 R[sole] = rot
                 flags |= int(self._foot_flag[foot.side])
             elif was:
