@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 from conftest import task_jacobian_fd
 
 from robot_ik import Robot
 from robot_ik.errors import InputError, UnknownNameError
-from robot_ik.ik import PositionTask, build_problem, solve_problem
+from robot_ik.ik import PositionTask, build_problem, kernel, solve_problem
 from robot_ik.ik.collision import CollisionAvoidanceTask, default_pairs, pairs_between
 
 # Two capsules: a fixed post and an arm on a hinge that swings the arm into the post.
@@ -146,3 +147,27 @@ def test_penetrating_rows_match_finite_differences(q: list[float]) -> None:
     np.testing.assert_allclose(J[0], fd[0], atol=1e-4, rtol=1e-4)
     with pytest.raises(InputError, match="penetration_gain must be >= 1"):
         CollisionAvoidanceTask([pair], penetration_gain=0.5)
+
+
+@pytest.mark.parametrize("name", ["g1", "toddlerbot", "op3"])
+def test_the_box_test_never_skips_a_pair_inside_its_margin(name: str) -> None:
+    """kernel.boxes_apart skips a distance query only where the pair is truly a margin
+    apart: over random poses, every pair it calls apart has mj_geomDistance >= margin
+    (and it does skip pairs, or it would buy nothing)."""
+    robot = Robot.load(name)
+    m, d = robot.model, robot.data
+    pairs = np.array(default_pairs(robot), dtype=np.int64)
+    margins = np.full(len(pairs), 0.05)
+    rng = np.random.default_rng(11)
+    ft, skipped = np.zeros(6), 0
+    for _ in range(20):
+        q = robot.clip_to_limits(robot.integrate(robot.q_neutral, rng.uniform(-1.5, 1.5, robot.nv)))
+        robot.set_q(q)
+        out = np.zeros(len(pairs), dtype=np.bool_)
+        cand = np.arange(len(pairs), dtype=np.int64)
+        kernel.boxes_apart(d.geom_xpos, d.geom_xmat, m.geom_aabb, pairs, cand, margins, out)
+        for i in np.flatnonzero(out):
+            dist = mujoco.mj_geomDistance(m, d, int(pairs[i, 0]), int(pairs[i, 1]), 1.0, ft)
+            assert dist >= margins[i] - 1e-9, (name, pairs[i], dist)
+        skipped += int(out.sum())
+    assert skipped > 0

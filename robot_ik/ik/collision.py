@@ -338,15 +338,22 @@ class CollisionAvoidanceTask(Task):
         m, data = robot.model, robot.data
         pairs, margins, gains, ft = sc.pairs, sc.margins, sc.gains, sc.ft
         k, hits, slopes = self.max_active, sc.hits, sc.slopes
-        geom_distance = mujoco.mj_geomDistance
+        geom_distance, apart = mujoco.mj_geomDistance, kernel.boxes_apart
+        pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        margin_array, aabb = np.asarray(self.margins, dtype=np.float64), m.geom_aabb
+        far = np.zeros(len(self.pairs), dtype=np.bool_)
 
         def write() -> tuple[float, float]:
             w = self.weight  # read live: a new weight needs no new writer
             e[:] = 0.0
             found = []
-            # Selected candidates are few and near: measure them directly.
             near = self._candidates if self._candidates is not None else self._near(robot)
-            for i in near.tolist():
+            # Pairs whose bounding boxes are a margin apart need no distance query.
+            skip = far[: len(near)]
+            apart(data.geom_xpos, data.geom_xmat, aabb, pair_array, near, margin_array, skip)
+            for i, out in zip(near.tolist(), skip.tolist(), strict=True):
+                if out:
+                    continue
                 ga, gb = pairs[i]
                 dist = geom_distance(m, data, ga, gb, margins[i], ft[i])
                 if dist < margins[i]:

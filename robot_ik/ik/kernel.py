@@ -45,6 +45,7 @@ __all__ = [
     "axes_jacobian",
     "body_points",
     "box_lsq",
+    "boxes_apart",
     "clip_into",
     "direction_error",
     "direction_jacobian",
@@ -747,3 +748,42 @@ def point_jacobians(cdof, subtree_com, body_rootid, chains, bodies, points, out)
     ``mj_comPos`` after the kinematics)."""
     for i in range(bodies.shape[0]):
         _point_jacobian(cdof, subtree_com, body_rootid, chains, bodies[i], points[i], out[i])
+
+
+@njit(cache=True)
+def boxes_apart(geom_xpos, geom_xmat, geom_aabb, pairs, candidates, margins, out):
+    """``out[c]``: whether the pair ``pairs[candidates[c]]`` is certainly at least its
+    margin ``margins[candidates[c]]`` [m] apart, by the geoms' oriented bounding boxes
+    (``geom_aabb``: centre and half-sizes in the geom's frame): their separation along
+    any unit axis bounds the distance from below (the projection is 1-Lipschitz), and
+    the six face normals are tried (a part of the separating-axis test, Gottschalk, Lin
+    & Manocha 1996). ``False`` means only that the boxes come closer than the margin."""
+    for c in range(candidates.shape[0]):
+        i = candidates[c]
+        a, b = pairs[i, 0], pairs[i, 1]
+        ca = np.empty(3)
+        cb = np.empty(3)
+        for r in range(3):
+            ca[r] = geom_xpos[a, r]
+            cb[r] = geom_xpos[b, r]
+            for k in range(3):
+                ca[r] += geom_xmat[a, 3 * r + k] * geom_aabb[a, k]
+                cb[r] += geom_xmat[b, 3 * r + k] * geom_aabb[b, k]
+        apart = False
+        for g in range(2):
+            s = a if g == 0 else b
+            for ax in range(3):  # the axis: column ax of the geom's rotation
+                ux, uy, uz = geom_xmat[s, ax], geom_xmat[s, 3 + ax], geom_xmat[s, 6 + ax]
+                gap = abs(ux * (cb[0] - ca[0]) + uy * (cb[1] - ca[1]) + uz * (cb[2] - ca[2]))
+                for t in range(2):
+                    o = a if t == 0 else b
+                    for k in range(3):
+                        dot = (
+                            ux * geom_xmat[o, k]
+                            + uy * geom_xmat[o, 3 + k]
+                            + uz * geom_xmat[o, 6 + k]
+                        )
+                        gap -= geom_aabb[o, 3 + k] * abs(dot)
+                if gap >= margins[i]:
+                    apart = True
+        out[c] = apart
