@@ -283,12 +283,20 @@ class CollisionAvoidanceTask(Task):
         Until it is called every pair is checked."""
         self._candidates = None
         within = self.margin + reach
-        near = self._near(robot, within)
+        near = np.asarray(self._near(robot, within), dtype=np.int64)
         m, data = robot.model, robot.data
         ft = np.zeros(6)
         geom_distance, pairs = mujoco.mj_geomDistance, self._pair_list
+        # Pairs whose bounding boxes are farther apart need no distance query.
+        apart = np.zeros(len(near), dtype=np.bool_)
+        pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        reach_of = np.full(len(self.pairs), within)
+        kernel.boxes_apart(data.geom_xpos, data.geom_xmat, m.geom_aabb, pair_array, near,
+                           reach_of, apart)  # fmt: skip
         keep = []
-        for i in near.tolist():
+        for i, out in zip(near.tolist(), apart.tolist(), strict=True):
+            if out:
+                continue
             ga, gb = pairs[i]
             if geom_distance(m, data, ga, gb, within, ft) < within:
                 keep.append(i)
