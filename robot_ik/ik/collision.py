@@ -40,13 +40,14 @@ each leg, each arm, the trunk).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from robot_ik.errors import InputError, UnknownNameError
+from robot_ik.ik import kernel
 from robot_ik.ik.tasks import ErrorWriter, JacobianWriter, Task
 from robot_ik.robot import Robot
 
@@ -282,12 +283,20 @@ class CollisionAvoidanceTask(Task):
         Until it is called every pair is checked."""
         self._candidates = None
         within = self.margin + reach
-        near = self._near(robot, within)
+        near = np.asarray(self._near(robot, within), dtype=np.int64)
         m, data = robot.model, robot.data
         ft = np.zeros(6)
         geom_distance, pairs = mujoco.mj_geomDistance, self._pair_list
+        # Pairs whose bounding boxes are farther apart need no distance query.
+        apart = np.zeros(len(near), dtype=np.bool_)
+        pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        reach_of = np.full(len(self.pairs), within)
+        kernel.boxes_apart(data.geom_xpos, data.geom_xmat, m.geom_aabb, pair_array, near,
+                           reach_of, apart)  # fmt: skip
         keep = []
-        for i in near.tolist():
+        for i, out in zip(near.tolist(), apart.tolist(), strict=True):
+            if out:
+                continue
             ga, gb = pairs[i]
             if geom_distance(m, data, ga, gb, within, ft) < within:
                 keep.append(i)
@@ -337,15 +346,22 @@ class CollisionAvoidanceTask(Task):
         m, data = robot.model, robot.data
         pairs, margins, gains, ft = sc.pairs, sc.margins, sc.gains, sc.ft
         k, hits, slopes = self.max_active, sc.hits, sc.slopes
-        geom_distance = mujoco.mj_geomDistance
+        geom_distance, apart = mujoco.mj_geomDistance, kernel.boxes_apart
+        pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        margin_array, aabb = np.asarray(self.margins, dtype=np.float64), m.geom_aabb
+        far = np.zeros(len(self.pairs), dtype=np.bool_)
 
         def write() -> tuple[float, float]:
             w = self.weight  # read live: a new weight needs no new writer
             e[:] = 0.0
             found = []
-            # Selected candidates are few and near: measure them directly.
             near = self._candidates if self._candidates is not None else self._near(robot)
-            for i in near.tolist():
+            # Pairs whose bounding boxes are a margin apart need no distance query.
+            skip = far[: len(near)]
+            apart(data.geom_xpos, data.geom_xmat, aabb, pair_array, near, margin_array, skip)
+            for i, out in zip(near.tolist(), skip.tolist(), strict=True):
+                if out:
+                    continue
                 ga, gb = pairs[i]
                 dist = geom_distance(m, data, ga, gb, margins[i], ft[i])
                 if dist < margins[i]:
@@ -369,29 +385,31 @@ class CollisionAvoidanceTask(Task):
         return write
 
     def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
-        """The rows' Jacobians at the witness points of the last :meth:`error_writer`."""
+        """The rows' Jacobians at the witness points of the last :meth:`error_writer`
+        (one compiled call: :func:`robot_ik.ik.kernel.distance_rows`)."""
         sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
-        bodies, groups, ft, hits, slopes = sc.bodies, sc.groups, sc.ft, sc.hits, sc.slopes
-        jac = np.zeros((6, robot.nv))  # rows 0-2 at a's witness point, 3-5 at b's
-        mj_jac, sqrt = mujoco.mj_jac, math.sqrt
+        groups, ft, hits, slopes = sc.groups, sc.ft, sc.hits, sc.slopes
+        k, nv = self.max_active, robot.nv
+        JW = np.zeros((k, 6, nv))  # per row: J_a (rows 0-2) and J_b (3-5) at the witnesses
+        idx, dist = np.zeros(k, dtype=np.int64), np.zeros(k)
+        row_groups, slope_rows = np.zeros(k, dtype=np.int64), np.zeros(k)
+        ones = np.ones((1, nv))
+        pairs = np.ascontiguousarray(self.pairs, dtype=np.int64)
+        pair_bodies = np.asarray(m.geom_bodyid, dtype=np.int64)[pairs]
+        jac = (data.cdof, data.subtree_com, np.asarray(m.body_rootid, np.int64), robot.dof_chains)
+        rows = kernel.distance_rows
 
         def write() -> None:
-            J[:] = 0.0
-            for r, (dist, i) in enumerate(hits):
-                p = ft[i]
-                n = _normal(data, self.pairs[i], p, dist, sqrt)
-                mj_jac(m, data, jac[:3], None, p[:3], bodies[i][0])
-                mj_jac(m, data, jac[3:], None, p[3:], bodies[i][1])
-                np.dot(n, jac, out=J[r])
-                J[r] *= slopes[r]
+            h = len(hits)
             cs = self.column_scale
-            if cs is not None and hits:
-                if cs.ndim == 1:
-                    np.multiply(J, cs, out=J)
-                else:
-                    for r, (_, i) in enumerate(hits):
-                        J[r] *= cs[groups[i]]
+            per_group = cs is not None and cs.ndim == 2
+            for r, (d, i) in enumerate(hits):
+                idx[r], dist[r], slope_rows[r] = i, d, slopes[r]
+                row_groups[r] = groups[i] if per_group else 0
+            scale = ones if cs is None else (cs if per_group else cs.reshape(1, -1))
+            rows(jac, pair_bodies, ft, pairs, idx[:h], dist, slope_rows, data.geom_xpos, scale,
+                 row_groups, JW, J)  # fmt: skip
 
         return write
 
@@ -412,7 +430,6 @@ class _Scratch:
     def __init__(self, robot: Robot, task: CollisionAvoidanceTask) -> None:
         self.robot = robot
         self.pairs = task.pairs.tolist()
-        self.bodies = np.asarray(robot.model.geom_bodyid)[task.pairs].tolist()
         self.margins = task.margins.tolist()
         self.groups = task.groups.tolist()
         self.gains = task.penetration_gains.tolist()
@@ -435,26 +452,3 @@ def _penetrating_row(w: float, at_contact: float, p: float, gain: float) -> tupl
     if p < r:
         return w * (at_contact + p + k * p * p / (2.0 * r)), -w * (1.0 + k * p / r)
     return w * (at_contact + p + k * (p - 0.5 * r)), -w * gain
-
-
-def _normal(
-    data: mujoco.MjData,
-    pair: IntArray,
-    pts: FloatArray,
-    dist: float,
-    sqrt: Callable[[float], float] = math.sqrt,
-) -> FloatArray:
-    """``[-n, n]`` (6,) with ``n`` the unit normal from geom a to geom b: along the
-    witness points, flipped when the geoms penetrate; the centres' direction when the
-    points coincide. Dotted with the stacked witness-point Jacobians ``[J_a; J_b]`` it
-    gives ``nᵀ (J_b - J_a)``."""
-    x0, y0, z0, x1, y1, z1 = pts.tolist()
-    vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
-    norm = sqrt(vx * vx + vy * vy + vz * vz)
-    if norm > 1e-9:
-        s = (1.0 if dist >= 0 else -1.0) / norm
-    else:
-        vx, vy, vz = (data.geom_xpos[pair[1]] - data.geom_xpos[pair[0]]).tolist()
-        s = 1.0 / max(sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
-    vx, vy, vz = vx * s, vy * s, vz * s
-    return np.array([-vx, -vy, -vz, vx, vy, vz])

@@ -41,8 +41,18 @@ __all__ = [
     "RULE_DLS",
     "RULE_PINV",
     "advance",
+    "axes_error",
+    "axes_jacobian",
+    "body_points",
+    "box_lsq",
+    "boxes_apart",
     "clip_into",
+    "direction_error",
+    "direction_jacobian",
+    "distance_rows",
     "normal_solve",
+    "point_jacobians",
+    "points_error",
     "pose_axes_error",
     "pose_axes_jacobian",
     "write_pose_goal",
@@ -438,3 +448,342 @@ def pose_axes_jacobian(J6, rot, wp, wr, J):
             J[3 + 3 * a, j] = wr * (r2 * w1 - r1 * w2)
             J[4 + 3 * a, j] = wr * (r0 * w2 - r2 * w0)
             J[5 + 3 * a, j] = wr * (r1 * w0 - r0 * w1)
+
+
+@njit(cache=True)
+def body_points(xpos, xmat, bodies, local, points):
+    """``points[i] = x_b + R_b c_i`` (n, 3) [m]: points fixed on bodies, with ``x_b`` =
+    ``xpos[bodies[i]]``, flat ``R_b`` = ``xmat[bodies[i]]`` and ``c_i`` = ``local[i]``."""
+    for i in range(bodies.shape[0]):
+        b = bodies[i]
+        for r in range(3):
+            points[i, r] = xpos[b, r] + (
+                xmat[b, 3 * r] * local[i, 0]
+                + xmat[b, 3 * r + 1] * local[i, 1]
+                + xmat[b, 3 * r + 2] * local[i, 2]
+            )
+
+
+@njit(cache=True)
+def points_error(xpos, xmat, bodies, local, goals, wrows, points, e):
+    """The stacked position error of points fixed on bodies (:func:`body_points`,
+    written into ``points``): ``e[3i:3i+3] = w (p_i - goals[i])`` with ``w`` =
+    ``wrows[3i]``.
+
+    Returns:
+        the largest ``‖p_i - goals[i]‖`` [m].
+    """
+    body_points(xpos, xmat, bodies, local, points)
+    worst = 0.0
+    for i in range(bodies.shape[0]):
+        s = 0.0
+        for r in range(3):
+            d = points[i, r] - goals[i, r]
+            e[3 * i + r] = wrows[3 * i + r] * d
+            s += d * d
+        worst = max(worst, s)
+    return math.sqrt(worst)
+
+
+@njit(cache=True)
+def direction_error(points, ends, goal, active, weights, n, length, e):
+    """The rows ``e_s = w_s (n_s - u_s)`` (3 per segment) of segments ``s`` from point
+    ``ends[s, 0]`` to ``ends[s, 1]`` of ``points`` (n, 3) [m]: ``n_s`` their unit
+    directions (written into ``n``, the lengths [m] into ``length``), ``u_s`` = ``goal[s]``,
+    ``w_s`` = ``weights[s]``; zero rows where ``active[s]`` is false."""
+    for s in range(ends.shape[0]):
+        a, b = ends[s, 0], ends[s, 1]
+        dx, dy, dz = (
+            points[b, 0] - points[a, 0],
+            points[b, 1] - points[a, 1],
+            points[b, 2] - points[a, 2],
+        )
+        L = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
+        length[s] = L
+        n[s, 0], n[s, 1], n[s, 2] = dx / L, dy / L, dz / L
+        w = weights[s]
+        for r in range(3):
+            e[3 * s + r] = w * (n[s, r] - goal[s, r]) if active[s] else 0.0
+
+
+@njit(cache=True)
+def direction_jacobian(JP, ends, n, length, weights, active, J):
+    """The Jacobian (3 S, nv) of :func:`direction_error` into ``J`` from the points'
+    Jacobians ``JP`` (n, 3, nv): ``w_s (I - n_s n_sᵀ) (J_b - J_a) / ‖d_s‖``."""
+    nv = JP.shape[2]
+    proj = np.empty((3, 3))
+    for s in range(ends.shape[0]):
+        a, b = ends[s, 0], ends[s, 1]
+        if not active[s]:
+            for r in range(3):
+                for j in range(nv):
+                    J[3 * s + r, j] = 0.0
+            continue
+        k = weights[s] / length[s]
+        for r in range(3):
+            for c in range(3):
+                proj[r, c] = ((1.0 if r == c else 0.0) - n[s, r] * n[s, c]) * k
+        for j in range(nv):
+            d0, d1, d2 = (
+                JP[b, 0, j] - JP[a, 0, j],
+                JP[b, 1, j] - JP[a, 1, j],
+                JP[b, 2, j] - JP[a, 2, j],
+            )
+            for r in range(3):
+                J[3 * s + r, j] = proj[r, 0] * d0 + proj[r, 1] * d1 + proj[r, 2] * d2
+
+
+@njit(cache=True)
+def distance_rows(
+    jac, pair_bodies, witness, pairs, hits, dist, slopes, geom_xpos, scale, groups, JW, J
+):
+    """The Jacobian rows of pair distances (:mod:`robot_ik.ik.collision`) into ``J``
+    (rows past the hits zeroed): row ``r``, of pair ``i = hits[r]``, is ``slopes[r] nᵀ
+    (J_b - J_a)`` times the column factors ``scale[groups[r]]`` (nv,), with ``J_a``,
+    ``J_b`` the Jacobians (into ``JW[r]`` (6, nv)) of the pair's witness points
+    ``witness[i]`` = ``(p_a, p_b)`` [m] on its bodies ``pair_bodies[i]``
+    (:func:`point_jacobians`, with ``jac`` = ``(cdof, subtree_com, body_rootid,
+    chains)``) and ``n`` the unit normal from geom a to geom b (``pairs[i]``):
+    along the witness points, flipped when the pair penetrates (``dist[r] < 0``), along
+    the geoms' centres (``geom_xpos``) when the points coincide."""
+    nv = J.shape[1]
+    for r in range(J.shape[0]):
+        for j in range(nv):
+            J[r, j] = 0.0
+    cdof, subtree_com, body_rootid, chains = jac
+    for r in range(hits.shape[0]):
+        i = hits[r]
+        _point_jacobian(
+            cdof, subtree_com, body_rootid, chains, pair_bodies[i, 0], witness[i, :3], JW[r, :3]
+        )
+        _point_jacobian(
+            cdof, subtree_com, body_rootid, chains, pair_bodies[i, 1], witness[i, 3:], JW[r, 3:]
+        )
+        vx = witness[i, 3] - witness[i, 0]
+        vy = witness[i, 4] - witness[i, 1]
+        vz = witness[i, 5] - witness[i, 2]
+        norm = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if norm > 1e-9:
+            s = (1.0 if dist[r] >= 0 else -1.0) / norm
+        else:
+            a, b = pairs[i, 0], pairs[i, 1]
+            vx = geom_xpos[b, 0] - geom_xpos[a, 0]
+            vy = geom_xpos[b, 1] - geom_xpos[a, 1]
+            vz = geom_xpos[b, 2] - geom_xpos[a, 2]
+            s = 1.0 / max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
+        vx, vy, vz = vx * s, vy * s, vz * s
+        g = groups[r]
+        for j in range(nv):
+            d = (
+                vx * (JW[r, 3, j] - JW[r, 0, j])
+                + vy * (JW[r, 4, j] - JW[r, 1, j])
+                + vz * (JW[r, 5, j] - JW[r, 2, j])
+            )
+            J[r, j] = d * slopes[r] * scale[g, j]
+
+
+@njit(cache=True)
+def axes_error(rot, goal, w, e):
+    """The two-axis orientation error (Zhao & Badler 1994) ``e = [w (r_x - r_x^g); w (r_y
+    - r_y^g)]`` (6,) from the frame's flat rotation ``rot`` (9,) and the flat goal
+    matrix ``goal`` (9,).
+
+    Returns:
+        the angle between R and R_g [rad].
+    """
+    c = -1.0
+    for r in range(3):  # the x axis is column 0 of R, the y axis column 1
+        e[r] = w * (rot[3 * r] - goal[3 * r])
+        e[3 + r] = w * (rot[3 * r + 1] - goal[3 * r + 1])
+    for i in range(9):
+        c += rot[i] * goal[i]
+    return math.acos(min(1.0, max(-1.0, 0.5 * c)))
+
+
+@njit(cache=True)
+def axes_jacobian(Jr, rot, w, J):
+    """The Jacobian (6, nv) of :func:`axes_error` into ``J`` from the frame's rotation
+    Jacobian ``Jr`` (3, nv): ``w K J_ω`` with ``K = -[[r_x]×; [r_y]×]``."""
+    for j in range(Jr.shape[1]):
+        w0, w1, w2 = Jr[0, j], Jr[1, j], Jr[2, j]
+        for a in range(2):  # a = 0: the x axis, 1: the y axis
+            r0, r1, r2 = rot[a], rot[3 + a], rot[6 + a]
+            J[3 * a, j] = w * (r2 * w1 - r1 * w2)
+            J[1 + 3 * a, j] = w * (r0 * w2 - r2 * w0)
+            J[2 + 3 * a, j] = w * (r1 * w0 - r0 * w1)
+
+
+@njit(cache=True)
+def _spd_solve(A, rhs, W, x):
+    """``A x = rhs`` for a symmetric positive definite ``A``: Cholesky, LU where rounding
+    leaves ``A`` not quite positive definite (as :func:`robot_ik.retarget.boxlsq.spd_solve`)."""
+    info, _ = _cholesky_solve(A, rhs, W, x)
+    if info != 0:
+        _lu_solve(A, rhs, W, x)
+
+
+@njit(cache=True)
+def _box_free_move(H, g, lo, hi, fixed, x, A, rhs, W, xs):
+    """One free move of :func:`box_lsq`: the minimizer over the free variables with the
+    fixed ones held, taken as far as the box allows; returns whether a bound blocked it
+    (and that variable is fixed now)."""
+    n = x.shape[0]
+    free = np.empty(n, dtype=np.int64)
+    nf = 0
+    for i in range(n):
+        if not fixed[i]:
+            free[nf] = i
+            nf += 1
+    if nf == 0:
+        return False
+    for a in range(nf):
+        i = free[a]
+        t = g[i]
+        for k in range(n):
+            if fixed[k]:
+                t += H[i, k] * x[k]
+        rhs[a] = -t
+        for b in range(nf):
+            A[a, b] = H[i, free[b]]
+    _spd_solve(A[:nf, :nf], rhs[:nf], W[:nf, :nf], xs[:nf])
+    big = 0.0
+    for a in range(nf):
+        xs[a] -= x[free[a]]  # the move d
+        big = max(big, abs(xs[a]))
+    if not big > 1e-14:
+        return False
+    jmin, tmin = -1, math.inf
+    for a in range(nf):
+        i, d = free[a], xs[a]
+        t = (hi[i] - x[i]) / d if d > 0 else ((lo[i] - x[i]) / d if d < 0 else math.inf)
+        if t < tmin:
+            jmin, tmin = a, t
+    alpha = min(1.0, tmin)
+    for a in range(nf):
+        x[free[a]] += alpha * xs[a]
+    if alpha < 1.0:
+        i = free[jmin]
+        x[i] = hi[i] if xs[jmin] > 0 else lo[i]
+        fixed[i] = True
+        return True
+    return False
+
+
+@njit(cache=True)
+def box_lsq(J, e, lo, hi, damping, cap, x):
+    """``x = argmin ‖J x + e‖² + λ‖x‖²`` over ``lo ≤ x ≤ hi`` (``lo ≤ 0 ≤ hi``) by the
+    primal active-set method (:func:`robot_ik.retarget.boxlsq.box_lsq` describes it),
+    at most ``cap`` active-set changes, written into ``x`` (n,)."""
+    n = J.shape[1]
+    H = J.T @ J
+    for i in range(n):
+        H[i, i] += damping
+    g = J.T @ e
+    W, A = np.empty((n, n)), np.empty((n, n))
+    rhs, xs = np.empty(n), np.empty(n)
+    for i in range(n):
+        rhs[i] = -g[i]
+    _spd_solve(H, rhs, W, x)
+    fixed = np.zeros(n, dtype=np.bool_)
+    out = False
+    for i in range(n):
+        if x[i] < lo[i] or x[i] > hi[i]:
+            fixed[i] = True
+            out = True
+            x[i] = min(max(x[i], lo[i]), hi[i])
+    if not out:
+        return
+    for _ in range(cap):
+        if _box_free_move(H, g, lo, hi, fixed, x, A, rhs, W, xs):
+            continue
+        # No free move left: free the fixed variable whose multiplier has the wrong sign.
+        worst, k, anyfixed = -math.inf, 0, False
+        for i in range(n):
+            gi = g[i]
+            for j in range(n):
+                gi += H[i, j] * x[j]
+            w = 0.0
+            if fixed[i]:
+                anyfixed = True
+                if x[i] <= lo[i]:
+                    w -= gi
+                if x[i] >= hi[i]:
+                    w += gi
+            if w > worst:
+                worst, k = w, i
+        if not anyfixed or worst <= 1e-12:
+            break
+        fixed[k] = False
+    for i in range(n):
+        x[i] = min(max(x[i], lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _point_jacobian(cdof, subtree_com, body_rootid, chains, b, point, out):
+    """:func:`point_jacobians` of one point on body ``b`` into ``out`` (3, nv)."""
+    for r in range(3):
+        for j in range(out.shape[1]):
+            out[r, j] = 0.0
+    c = body_rootid[b]
+    ox = point[0] - subtree_com[c, 0]
+    oy = point[1] - subtree_com[c, 1]
+    oz = point[2] - subtree_com[c, 2]
+    for k in range(chains.shape[1]):
+        j = chains[b, k]
+        if j < 0:
+            break
+        wx, wy, wz = cdof[j, 0], cdof[j, 1], cdof[j, 2]
+        out[0, j] = cdof[j, 3] + (wy * oz - wz * oy)
+        out[1, j] = cdof[j, 4] + (wz * ox - wx * oz)
+        out[2, j] = cdof[j, 5] + (wx * oy - wy * ox)
+
+
+@njit(cache=True)
+def point_jacobians(cdof, subtree_com, body_rootid, chains, bodies, points, out):
+    """The world-aligned position Jacobians ``out[i]`` (3, nv) of the points ``points[i]``
+    [m] as points of the bodies ``bodies[i]``, MuJoCo's ``mj_jac`` for many points in one
+    call: over the dofs ``j`` of the body's chain (``chains[b]``, :attr:`Robot.dof_chains
+    <robot_ik.robot.Robot.dof_chains>`), ``J[:, j] = v_j + ω_j × (p - c)`` with ``(ω_j,
+    v_j)`` = ``cdof[j]`` and ``c`` the centre of mass of the body's kinematic tree (needs
+    ``mj_comPos`` after the kinematics)."""
+    for i in range(bodies.shape[0]):
+        _point_jacobian(cdof, subtree_com, body_rootid, chains, bodies[i], points[i], out[i])
+
+
+@njit(cache=True)
+def boxes_apart(geom_xpos, geom_xmat, geom_aabb, pairs, candidates, margins, out):
+    """``out[c]``: whether the pair ``pairs[candidates[c]]`` is certainly at least its
+    margin ``margins[candidates[c]]`` [m] apart, by the geoms' oriented bounding boxes
+    (``geom_aabb``: centre and half-sizes in the geom's frame): their separation along
+    any unit axis bounds the distance from below (the projection is 1-Lipschitz), and
+    the six face normals are tried (a part of the separating-axis test, Gottschalk, Lin
+    & Manocha 1996). ``False`` means only that the boxes come closer than the margin."""
+    for c in range(candidates.shape[0]):
+        i = candidates[c]
+        a, b = pairs[i, 0], pairs[i, 1]
+        ca = np.empty(3)
+        cb = np.empty(3)
+        for r in range(3):
+            ca[r] = geom_xpos[a, r]
+            cb[r] = geom_xpos[b, r]
+            for k in range(3):
+                ca[r] += geom_xmat[a, 3 * r + k] * geom_aabb[a, k]
+                cb[r] += geom_xmat[b, 3 * r + k] * geom_aabb[b, k]
+        apart = False
+        for g in range(2):
+            s = a if g == 0 else b
+            for ax in range(3):  # the axis: column ax of the geom's rotation
+                ux, uy, uz = geom_xmat[s, ax], geom_xmat[s, 3 + ax], geom_xmat[s, 6 + ax]
+                gap = abs(ux * (cb[0] - ca[0]) + uy * (cb[1] - ca[1]) + uz * (cb[2] - ca[2]))
+                for t in range(2):
+                    o = a if t == 0 else b
+                    for k in range(3):
+                        dot = (
+                            ux * geom_xmat[o, k]
+                            + uy * geom_xmat[o, 3 + k]
+                            + uz * geom_xmat[o, 6 + k]
+                        )
+                        gap -= geom_aabb[o, 3 + k] * abs(dot)
+                if gap >= margins[i]:
+                    apart = True
+        out[c] = apart

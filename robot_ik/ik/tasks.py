@@ -49,6 +49,7 @@ from robot_ik.robot import Robot
 from robot_ik.rotations import unit_quat_matrix_entries
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 OrientationForm = Literal["axes", "log"]
 ORIENTATION_FORMS = ("axes", "log")
 
@@ -69,6 +70,7 @@ __all__ = [
     "PoseTask",
     "PositionTask",
     "PostureTask",
+    "StackedPositionTask",
     "Task",
     "WriterTask",
     "check_weight",
@@ -526,6 +528,136 @@ class PositionTask(Task):
         return write
 
 
+class StackedPositionTask(Task):
+    """Several :class:`PositionTask` as one task: the same rows in the same order (each
+    member's ``w (p - p_g)``), written with one gather of the points from
+    ``data.xpos`` / ``data.xmat`` and the points' Jacobians in one compiled call
+    (:func:`robot_ik.ik.kernel.point_jacobians`), instead of Python calls per task and
+    evaluation (a whole-body retargeting problem tracks a dozen
+    points).
+
+    The members' goals become views of this task's goal buffer (``(n, 3)``), so each
+    member's ``set_target`` moves its rows; their weights are read live. A member may
+    still be used on its own (its error and Jacobian are unchanged).
+
+    Args:
+        tasks: the position tasks, at least one.
+
+    Raises:
+        InputError: no tasks, or an entry that is not a :class:`PositionTask`.
+    """
+
+    has_position = True
+
+    def __init__(self, tasks: tuple[PositionTask, ...] | list[PositionTask]) -> None:
+        self.tasks = tuple(tasks)
+        if not self.tasks or not all(type(t) is PositionTask for t in self.tasks):
+            raise InputError(
+                f"StackedPositionTask takes one or more PositionTask objects, got {tasks!r}"
+            )
+        self._goals = np.array([t.target for t in self.tasks], dtype=float)
+        self._share_goals()
+
+    def _share_goals(self) -> None:
+        for i, t in enumerate(self.tasks):
+            t.target = self._goals[i]
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # A copy or an unpickled task gets its members' goals back onto its own buffer.
+        self.__dict__.update(state)
+        self._share_goals()
+
+    @property
+    def dim(self) -> int:
+        return 3 * len(self.tasks)
+
+    @property
+    def weight(self) -> float:
+        """Always 1: each member's own ``weight`` weighs its rows."""
+        return 1.0
+
+    @weight.setter
+    def weight(self, value: float) -> None:
+        if check_weight(value) != 1.0:
+            raise InputError("a StackedPositionTask is weighed by its members' weights; set those")
+
+    def dofs(self, robot: Robot) -> set[int]:
+        return set().union(*(t.dofs(robot) for t in self.tasks))
+
+    def bind(self, robot: Robot) -> None:
+        for t in self.tasks:
+            t.bind(robot)
+
+    def _points(self, robot: Robot) -> tuple[IntArray, FloatArray]:
+        """Each point as its body and a constant point in that body's frame [m]."""
+        placed = [robot.point_on_body(t.frame or "", t.offset) for t in self.tasks]
+        return np.array([b for b, _ in placed], dtype=np.int64), np.array([c for _, c in placed])
+
+    def write_error(self, robot: Robot, e: FloatArray) -> tuple[float, float]:
+        return self.error_writer(robot, e)()
+
+    def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
+        self.jacobian_writer(robot, J)()
+
+    def _scratch_for(self, robot: Robot) -> _StackScratch:
+        sc: _StackScratch | None = self.__dict__.get("_scratch")
+        if sc is None or sc.robot is not robot:
+            sc = _StackScratch(robot, *self._points(robot))
+            self.__dict__["_scratch"] = sc
+        return sc
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        sc = self._scratch_for(robot)
+        d, bodies, C, P, goals, tasks = robot.data, sc.bodies, sc.C, sc.P, self._goals, self.tasks
+        run = kernel.points_error
+
+        def write() -> tuple[float, float]:
+            ws = [t._weight for t in tasks]
+            if ws != sc.weights:
+                sc.set_weights(ws)
+            return run(d.xpos, d.xmat, bodies, C, goals, sc.wrows, P, e), 0.0
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        sc = self._scratch_for(robot)
+        m, d, P, bodies = robot.model, robot.data, sc.P, sc.bodies
+        rootid, chains = np.asarray(m.body_rootid, dtype=np.int64), robot.dof_chains
+        J3 = J.reshape(len(bodies), 3, robot.nv)
+        views = np.shares_memory(J3, J)
+        if not views:  # a buffer that does not reshape in place: write through a copy
+            J3 = np.zeros((len(bodies), 3, robot.nv))
+        jacobians, mul = kernel.point_jacobians, np.multiply
+
+        def write() -> None:  # every point's mj_jac in one compiled call
+            jacobians(d.cdof, d.subtree_com, rootid, chains, bodies, P, J3)
+            if not views:
+                J[:] = J3.reshape(J.shape)
+            if not sc.unit:
+                mul(J, sc.wrows[:, None], out=J)
+
+        return write
+
+
+class _StackScratch:
+    """What a stacked position task's writers share for one robot: each point's body
+    and local point, the points of the last error, the weights on the rows."""
+
+    def __init__(self, robot: Robot, bodies: IntArray, C: FloatArray) -> None:
+        self.robot = robot
+        self.bodies, self.C = bodies, C
+        n = len(bodies)
+        self.P = np.zeros((n, 3))
+        self.weights: list[float] = []
+        self.wrows = np.ones(3 * n)  # each point's weight on its three rows
+        self.unit = True
+
+    def set_weights(self, ws: list[float]) -> None:
+        self.weights = ws
+        self.wrows[:] = np.repeat(ws, 3)
+        self.unit = all(w == 1.0 for w in ws)
+
+
 class _GoalRotation:
     """The goal-rotation views of a task whose goal buffer ``_goal`` holds, from index
     ``_rotation_at``, the goal matrix (flat, 9) and its x and y axes (6)."""
@@ -607,6 +739,30 @@ class OrientationTask(_GoalRotation, Task):
 
     def write_jacobian(self, robot: Robot, J: FloatArray) -> None:
         _orientation_jacobian(robot, self, self._goal, self.form, J, self._weight)
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        if self.form != "axes":
+            return partial(self.write_error, robot, e)
+        rot, goal = robot.frame_view(self.frame or "").rotation, self._goal[:9]
+        error = kernel.axes_error
+
+        def write() -> tuple[float, float]:  # one compiled call on views
+            return 0.0, error(rot, goal, self._weight, e)
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        if self.form != "axes":
+            return partial(self.write_jacobian, robot, J)
+        v = robot.frame_view(self.frame or "")
+        rot, Jr = v.rotation, np.zeros((3, robot.nv))
+        weigh = kernel.axes_jacobian
+
+        def write() -> None:
+            v.jacobian(None, Jr)
+            weigh(Jr, rot, self._weight, J)
+
+        return write
 
 
 class PoseTask(_GoalRotation, Task):
@@ -892,3 +1048,29 @@ class PostureTask(Task):
             mujoco.mj_differentiatePos(robot.model, d, 1.0, self.target, robot.data.qpos)
             for b in blocks:
                 J[b, b] = sq[b, None] * so3_jacobian_inverse(d[b], 1.0)
+
+    def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
+        m, qpos, diff, mul = robot.model, robot.data.qpos, mujoco.mj_differentiatePos, np.multiply
+
+        def write() -> tuple[float, float]:
+            target = self.target
+            if target is None or target.shape != (robot.nq,):
+                self.bind(robot)
+                target = self.target
+            sq, _ = self._rows(robot)
+            diff(m, e, 1.0, target, qpos)
+            mul(e, sq, out=e)
+            return 0.0, 0.0
+
+        return write
+
+    def jacobian_writer(self, robot: Robot, J: FloatArray) -> JacobianWriter:
+        written: list[object] = [None]  # the rows last written while they stay constant
+
+        def write() -> None:
+            sq, blocks = self._rows(robot)
+            if blocks or written[0] is not sq:  # the diagonal rows: rewritten on a change
+                self.write_jacobian(robot, J)
+                written[0] = None if blocks else sq
+
+        return write

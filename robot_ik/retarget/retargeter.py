@@ -10,7 +10,7 @@ Per frame:
    slow is *in contact* (with hysteresis); while it is, its targets are pinned to the
    touchdown position with the sole flat (no skating), and no foot target is ever
    below the floor (no penetration);
-4. IK with :func:`robot_ik.ik.solve_problem` on a problem built once
+4. IK with :func:`robot_ik.ik.prepare_solve` on a problem built once
    (:func:`robot_ik.ik.build_problem`) whose task objects are re-targeted every frame
    (``set_target``), warm-started from the previous frame, with a posture task on the
    unmapped / twist-prone joints (hip yaw, head) against waist twisting;
@@ -41,14 +41,16 @@ from numpy.typing import ArrayLike, NDArray
 from robot_ik.errors import InputError
 from robot_ik.ik import (
     METHODS,
+    IKResult,
     OrientationTask,
     PoseTask,
     PositionTask,
     PostureTask,
     Task,
     build_problem,
+    kernel,
     method_options,
-    solve_problem,
+    prepare_solve,
 )
 from robot_ik.ik.collision import (
     CollisionAvoidanceTask,
@@ -56,6 +58,7 @@ from robot_ik.ik.collision import (
     pair_margins,
     pairs_between,
 )
+from robot_ik.ik.tasks import StackedPositionTask
 from robot_ik.mocap.filters import (
     OneEuroFilter,
     QuaternionOneEuroFilter,
@@ -78,6 +81,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+Solve = Callable[[FloatArray], IKResult]
 FilterMode = Literal["auto", "none", "butterworth", "one_euro"]
 FILTER_MODES = ("auto", "none", "butterworth", "one_euro")
 
@@ -173,34 +177,14 @@ def _frame_array_getter(
 ) -> Callable[[], FloatArray]:
     """A function returning ``(K, 3)`` current positions of the keypoint points (a frame
     and an optional offset in its axes [m]) from ``robot.data``."""
-    site_cols, site_ids, body_cols, body_ids = [], [], [], []
-    offsets = np.zeros((len(points), 3))
-    for k, (f, off) in enumerate(points):
-        fr = robot.frame(f)
-        if off is not None:
-            offsets[k] = off
-        if fr.kind == "site":
-            site_cols.append(k)
-            site_ids.append(fr.id)
-        else:
-            body_cols.append(k)
-            body_ids.append(fr.id)
-    sc, si = np.array(site_cols, int), np.array(site_ids, int)
-    bc, bi = np.array(body_cols, int), np.array(body_ids, int)
-    oc = np.flatnonzero(np.any(offsets != 0.0, axis=1))
+    placed = [robot.point_on_body(f, off) for f, off in points]
+    bodies = np.array([b for b, _ in placed], dtype=np.int64)
+    local = np.array([c for _, c in placed]).reshape(-1, 3)
     out = np.zeros((len(points), 3))
-    rot = np.zeros((len(points), 3, 3))
-    data = robot.data
+    data, gather = robot.data, kernel.body_points
 
     def get() -> FloatArray:
-        if len(sc):
-            out[sc] = data.site_xpos[si]
-            rot[sc] = data.site_xmat[si].reshape(-1, 3, 3)
-        if len(bc):
-            out[bc] = data.xpos[bi]
-            rot[bc] = data.xmat[bi].reshape(-1, 3, 3)
-        if len(oc):
-            out[oc] += np.einsum("kij,kj->ki", rot[oc], offsets[oc])
+        gather(data.xpos, data.xmat, bodies, local, out)
         return out
 
     return get
@@ -490,9 +474,11 @@ class Retargeter:
                 gains[jt.name] = mapping.posture_gains.get(jt.name, mapping.posture_default_gain)
         for j in mapping.posture_gains:
             robot.joint(j)  # unknown names raise, listing the joints
+        positions = [t for _, t in self._pos_tasks]
         self._tasks: list[Task] = [
             *(t for _, t in self._pose_tasks),
-            *(t for _, t in self._pos_tasks),
+            # One task for the position keypoints: the same rows, one call per evaluation.
+            *([StackedPositionTask(positions)] if len(positions) > 1 else positions),
             *(t for _, t in self._ori_tasks),
         ]
         if self.direction_task is not None:
@@ -513,8 +499,11 @@ class Retargeter:
         self._lower0 = robot.lower.copy()
         self._upper0 = robot.upper.copy()
         self._problem = build_problem(robot, self._tasks, q0=self.calibration.q_ref)
+        self._problem.keep_start_rows()  # for the bounded steps from the same start
         # One solve with a settle step where the method has one, else two solves.
         self._settle_step = "settle_tol" in method_options(self.method)
+        # The prepared solves of the problem, per settings (:meth:`_solver`).
+        self._solvers: dict[tuple[str, int, float, float, float | None], Solve] = {}
 
     def _setup_feet(self) -> None:
         """The mapped feet: their keypoint columns, the keypoints a held foot carries
@@ -539,6 +528,15 @@ class Retargeter:
                 carry.append((k, w))
                 k, w = int(par[k]), 0.5 * w
             self._carry[i] = carry
+        # Per foot: the sole's up axis in its reference frame (row 2 of its rotation) and
+        # its points relative to the sole in the reference pose (what a pin places).
+        self._foot_refs = {
+            i: (
+                calibration.robot_rot[sole][2].copy(),
+                calibration.robot_pos[pts] - calibration.robot_pos[sole],
+            )
+            for i, _, sole, pts in self._feet
+        }
         self._point_cols = np.array(
             sorted({c for _, _, _, pts in self._feet for c in pts}), dtype=int
         )
@@ -685,7 +683,7 @@ class Retargeter:
         """Forget the live state: warm start, filters, contacts."""
         self._q: FloatArray | None = None
         self._t_prev: float | None = None
-        self._prev_sole: dict[int, FloatArray] = {}
+        self._prev_sole: dict[int, list[float]] = {}
         self._contact = [False] * len(self._feet)
         self._pin: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._release: dict[int, FloatArray] = {}
@@ -774,12 +772,14 @@ class Retargeter:
         for i, foot, sole, pts in self._feet:
             z = float(heights[i])
             prev = self._prev_sole.get(i)
-            speed = 0.0 if prev is None else float(np.hypot(*(xys[i] - prev))) / dt
-            self._prev_sole[i] = xys[i].copy()
+            xy = xys[i].tolist()
+            speed = 0.0 if prev is None else math.hypot(xy[0] - prev[0], xy[1] - prev[1]) / dt
+            self._prev_sole[i] = xy
             was = self._contact[i]
+            up_ref, rel = self._foot_refs[i]
             # The sole's tilt from level: a heel coming off the floor ends the contact.
-            up = R[sole] @ cal.robot_rot[sole].T[:, 2]
-            tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(up[2])))))
+            up_z = float(R[sole][2] @ up_ref)
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, up_z))))
             now = (
                 (z < h_off and speed < v_off and tilt < c.release_tilt)
                 if was
@@ -802,8 +802,7 @@ class Retargeter:
                 delta = pos - P[sole]
                 for k, w in self._carry[i]:
                     P[k] += w * delta
-                for p in pts:
-                    P[p] = pos + off @ (cal.robot_pos[p] - cal.robot_pos[sole])
+                P[pts] = pos + rel @ off.T
                 R[sole] = rot
                 flags |= int(self._foot_flag[foot.side])
             elif was:
@@ -1006,29 +1005,38 @@ class Retargeter:
         see that decrease (folded into one solve where the method has a settle step,
         :func:`robot_ik.ik.loop.iterate`, so the result is not evaluated twice).
         """
-        prob = self._problem
-        kw = {"method": self.method, "pos_tol": self.pos_tol, "rot_tol": self.rot_tol}
-        prob.q0 = q0
         if self._settle_step and max_iter >= 2:
-            res = solve_problem(
-                prob,
-                max_iter=max_iter,
-                options={"settle_tol": self.settle_tol},
-                **kw,  # type: ignore[arg-type]
-            )
+            res = self._solver(max_iter, self.settle_tol)(q0)
             return np.array(res.q), res.converged
-        res = solve_problem(prob, max_iter=max(1, max_iter - 1), **kw)  # type: ignore[arg-type]
+        res = self._solver(max(1, max_iter - 1))(q0)
         if res.converged or max_iter < 2:
             return np.array(res.q), res.converged
-        prob.q0 = np.array(res.q)
-        last = solve_problem(prob, max_iter=1, **kw)  # type: ignore[arg-type]
+        last = self._solver(1)(np.array(res.q))
         settled = res.cost - last.cost <= self.settle_tol * res.cost
         return np.array(last.q), bool(last.converged or settled)
+
+    def _solver(self, max_iter: int, settle_tol: float | None = None) -> Solve:
+        """The prepared IK solve (:func:`robot_ik.ik.prepare_solve`) of the problem for
+        these settings, built on first use and kept: ``solve(q0)``."""
+        key = (self.method, max_iter, self.pos_tol, self.rot_tol, settle_tol)
+        solve = self._solvers.get(key)
+        if solve is None:
+            solve = prepare_solve(
+                self._problem,
+                method=self.method,
+                pos_tol=self.pos_tol,
+                rot_tol=self.rot_tol,
+                max_iter=max_iter,
+                options=None if settle_tol is None else {"settle_tol": settle_tol},
+            )
+            self._solvers[key] = solve
+        return solve
 
     def _bounded_steps(self, q_prev: FloatArray, lim: float | FloatArray) -> FloatArray:
         """``refine_iter`` Gauss-Newton steps from ``q_prev`` with every scalar joint
         within ``q_prev ± lim`` (and its range): box-constrained least squares
-        (:func:`~robot_ik.retarget.boxlsq.box_lsq`), the free base unbounded."""
+        (:func:`~robot_ik.retarget.boxlsq.box_lsq`), the free base unbounded. The first
+        step takes the rows at ``q_prev`` that the frame's solve from there kept."""
         robot, prob = self.robot, self._problem
         sq, sv = self._scalar_q, self._scalar_v
         lo_q = np.maximum(self._lower0[sq], q_prev[sq] - lim)
@@ -1036,8 +1044,12 @@ class Retargeter:
         q = q_prev.copy()
         lo = np.full(robot.nv, -np.inf)
         hi = np.full(robot.nv, np.inf)
-        for _ in range(self.refine_iter):
-            e, J = prob.evaluate(q)
+        start_q, start_e, start_J = prob.keep_start_rows()
+        for k in range(self.refine_iter):
+            if k == 0 and np.array_equal(start_q, q):
+                e, J = start_e, start_J  # the frame's solve started here: its rows
+            else:
+                e, J = prob.evaluate(q)
             lo[sv] = lo_q - q[sq]
             hi[sv] = hi_q - q[sq]
             dq = box_lsq(J, e, np.minimum(lo, 0.0), np.maximum(hi, 0.0), damping=1e-6)
