@@ -422,8 +422,8 @@ def _mink(
 
 def _humanoid_rows(args: argparse.Namespace) -> list[dict[str, Any]]:
     rows = []
-    for robot_name in HUMANOIDS:
-        for clip in (*WALKS, HOP):
+    for robot_name in _chosen(HUMANOIDS, args.robots):
+        for clip in _chosen((*WALKS, HOP), args.clips):
             ours, _, ctx = _ours(robot_name, clip, args.repeat)
             row: dict[str, Any] = {"robot": robot_name, "clip": clip, "robot_ik": ours}
             row["robot_ik_without_directions"] = _without_directions(ctx)
@@ -445,6 +445,8 @@ def _humanoid_rows(args: argparse.Namespace) -> list[dict[str, Any]]:
 def _arm_rows(args: argparse.Namespace) -> list[dict[str, Any]]:
     rows = []
     for robot_name, clip in ARM_CASES:
+        if not (_chosen((robot_name,), args.robots) and _chosen((clip,), args.clips)):
+            continue
         ours, res, ctx = _ours(robot_name, clip, args.repeat)
         row: dict[str, Any] = {"robot": robot_name, "clip": clip, "robot_ik": ours}
         if not args.no_mink:
@@ -464,13 +466,28 @@ def _arm_rows(args: argparse.Namespace) -> list[dict[str, Any]]:
     return rows
 
 
+def _chosen(names: tuple[str, ...], wanted: list[str] | None) -> tuple[str, ...]:
+    """The names of ``names`` in ``wanted`` (all of them when ``wanted`` is None)."""
+    return names if wanted is None else tuple(n for n in names if n in wanted)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per case; the fastest counts")
     ap.add_argument("--no-gmr", action="store_true", help="skip GMR")
     ap.add_argument("--no-mink", action="store_true", help="skip the mink comparison (arms)")
-    ap.add_argument("--out", default=str(OUT))
+    ap.add_argument(
+        "--robots", nargs="+", help="run only these robots (e.g. g1); a subset is not written"
+    )
+    ap.add_argument("--clips", nargs="+", help="run only these clips (e.g. cmu_02_01_walk.bvh)")
+    ap.add_argument("--out", default=None, help=f"results file (default {OUT.name})")
     args = ap.parse_args()
+    known = {*HUMANOIDS, *(r for r, _ in ARM_CASES)}, {*WALKS, HOP, *(c for _, c in ARM_CASES)}
+    for given, valid, what in ((args.robots, known[0], "robot"), (args.clips, known[1], "clip")):
+        bad = sorted(set(given or ()) - valid)
+        if bad:
+            ap.error(f"unknown {what} {', '.join(bad)}; valid: {', '.join(sorted(valid))}")
+    subset = args.robots is not None or args.clips is not None
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # gmr_peer beside this file
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -499,11 +516,14 @@ def main() -> int:
         "humanoids": humanoids,
         "arms": arms,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     for k, v in out["targets_met_cases"].items():
         print(f"target {k}: {v}")
-    print(f"wrote {args.out}")
+    if subset and args.out is None:
+        return 0  # a subset never overwrites the full run's results unless asked to
+    path = Path(args.out or OUT)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    print(f"wrote {path}")
     return 0
 
 
