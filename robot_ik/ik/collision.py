@@ -242,6 +242,7 @@ class CollisionAvoidanceTask(Task):
         self.frame = None
         self._candidates: IntArray | None = None
         self._pair_list: list[tuple[int, int]] = [(int(a), int(b)) for a, b in self.pairs]
+        self._pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
         self._all_pairs: tuple[IntArray, IntArray, FloatArray] | None = None
         self.column_scale: FloatArray | None = None
 
@@ -289,9 +290,8 @@ class CollisionAvoidanceTask(Task):
         geom_distance, pairs = mujoco.mj_geomDistance, self._pair_list
         # Pairs whose bounding boxes are farther apart need no distance query.
         apart = np.zeros(len(near), dtype=np.bool_)
-        pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
         reach_of = np.full(len(self.pairs), within)
-        kernel.boxes_apart(data.geom_xpos, data.geom_xmat, m.geom_aabb, pair_array, near,
+        kernel.boxes_apart(data.geom_xpos, data.geom_xmat, m.geom_aabb, self._pair_array, near,
                            reach_of, apart)  # fmt: skip
         keep = []
         for i, out in zip(near.tolist(), apart.tolist(), strict=True):

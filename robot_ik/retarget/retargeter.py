@@ -498,6 +498,11 @@ class Retargeter:
         self._scalar_v = np.array([jt.dof_adr for jt in scalar], dtype=int)
         self._lower0 = robot.lower.copy()
         self._upper0 = robot.upper.copy()
+        # The finite ends of the ranges, against which a frame's q counts as clipped.
+        self._clip_lo = self._lower0[np.isfinite(self._lower0)] + 1e-9
+        self._clip_hi = self._upper0[np.isfinite(self._upper0)] - 1e-9
+        self._clip_lo_q = np.flatnonzero(np.isfinite(self._lower0))
+        self._clip_hi_q = np.flatnonzero(np.isfinite(self._upper0))
         self._problem = build_problem(robot, self._tasks, q0=self.calibration.q_ref)
         self._problem.keep_start_rows()  # for the bounded steps from the same start
         # One solve with a settle step where the method has one, else two solves.
@@ -892,8 +897,9 @@ class Retargeter:
             if shift != 0.0:
                 q[self._base_adr + 2] += shift
                 robot.forward(q)
-        lo, hi = self._lower0, self._upper0
-        if np.any((q <= lo + 1e-9) & np.isfinite(lo)) or np.any((q >= hi - 1e-9) & np.isfinite(hi)):
+        if (q[self._clip_lo_q] <= self._clip_lo).any() or (
+            q[self._clip_hi_q] >= self._clip_hi
+        ).any():
             flags |= int(Flag.CLIPPED)
         self._q = q
         return q, flags
@@ -1054,7 +1060,7 @@ class Retargeter:
             hi[sv] = hi_q - q[sq]
             dq = box_lsq(J, e, np.minimum(lo, 0.0), np.maximum(hi, 0.0), damping=1e-6)
             q = robot.integrate(q, dq)
-            q[sq] = np.clip(q[sq], lo_q, hi_q)
+            q[sq] = np.minimum(np.maximum(q[sq], lo_q), hi_q)  # np.clip's result, cheaper
         return q
 
     def _error(self, P: FloatArray) -> float:
