@@ -691,6 +691,8 @@ class Retargeter:
         self._prev_sole: dict[int, list[float]] = {}
         self._contact = [False] * len(self._feet)
         self._pin: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._pin_points: dict[int, FloatArray] = {}  # a pinned foot's keypoints [m]
+        self._columns_kept: tuple[tuple[float, ...], FloatArray] | None = None
         self._release: dict[int, FloatArray] = {}
         self._leg_freeze = [0.0] * len(self._feet)
         self._pos_filter: OneEuroFilter | None = None
@@ -798,16 +800,17 @@ class Retargeter:
                 yaw = math.atan2(x[1], x[0])
                 at = P[sole] if self._q is None else self._positions()[sole]
                 pos = self._clear_of_other_foot(i, np.array([at[0], at[1], 0.0]), yaw)
-                self._pin[i] = (pos, yaw_matrix(yaw) @ cal.robot_rot[sole])
+                rot = yaw_matrix(yaw) @ cal.robot_rot[sole]
+                self._pin[i] = (pos, rot)
+                self._pin_points[i] = pos + rel @ (rot @ cal.robot_rot[sole].T).T
                 self._release.pop(i, None)
             self._contact[i] = now
             if now:
                 pos, rot = self._pin[i]
-                off = rot @ cal.robot_rot[sole].T
                 delta = pos - P[sole]
                 for k, w in self._carry[i]:
                     P[k] += w * delta
-                P[pts] = pos + rel @ off.T
+                P[pts] = self._pin_points[i]  # fixed while the pin is
                 R[sole] = rot
                 flags |= int(self._foot_flag[foot.side])
             elif was:
@@ -920,12 +923,15 @@ class Retargeter:
         (:meth:`_replant` puts them back). Group 2 (on one leg, or a leg against the
         pelvis): all 1, since no other limb can make that room."""
         rate = dt / _FREEZE_TIME
-        scale = np.ones((3, self.robot.nv))
-        scale[:2, self._base_dofs] = 0.0
         for i, held in enumerate(self._contact):
             f = self._leg_freeze[i] + (rate if held else -rate)
             self._leg_freeze[i] = min(1.0, max(0.0, f))
         freeze = self._leg_freeze
+        kept = self._columns_kept
+        if kept is not None and kept[0] == tuple(freeze):
+            return kept[1]  # the factors depend on the freeze fractions alone
+        scale = np.ones((3, self.robot.nv))
+        scale[:2, self._base_dofs] = 0.0
         for i, f in enumerate(freeze):
             others = [g for j, g in enumerate(freeze) if j != i]
             f_other = min(others) if others else 0.0
@@ -933,6 +939,7 @@ class Retargeter:
             scale[1, self._leg_dofs[i]] = 1.0 - f * (1.0 - f_other)
         if freeze:
             scale[1, self._base_dofs] = min(freeze)
+        self._columns_kept = (tuple(freeze), scale)
         return scale
 
     def _replant(
