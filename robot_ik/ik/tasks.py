@@ -1015,11 +1015,12 @@ class PostureTask(Task):
     def _rows(self, robot: Robot) -> tuple[FloatArray, list[slice]]:
         """``√α · weight`` (nv,) and the dof slices of the rotational parts of ball and
         free joints that carry a gain (kept while the robot, gains and weight stay)."""
-        key = (robot, self.gains, self._weight)
         kept = self.__dict__.get("_rows_state")
-        if kept is not None and all(a is b for a, b in zip(kept[0][:2], key, strict=False)):
-            if kept[0][2] == self._weight:
+        if kept is not None:
+            k_robot, k_gains, k_weight = kept[0]
+            if k_robot is robot and k_gains is self.gains and k_weight == self._weight:
                 return kept[1], kept[2]
+        key = (robot, self.gains, self._weight)
         sq = np.sqrt(self.gain_vector(robot)) * self._weight
         blocks = [
             slice(jt.dof_adr + (3 if jt.type == "free" else 0), jt.dof_adr + jt.nv)
