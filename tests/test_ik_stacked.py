@@ -94,6 +94,30 @@ def test_members_goals_and_weights_move_the_stacked_rows_live() -> None:
     assert pe == pytest.approx(worst, abs=1e-12)
 
 
+def test_set_targets_moves_every_member_goal_and_refuses_bad_input() -> None:
+    """set_targets is each member's set_target at once; a wrong shape or a NaN is an
+    InputError that leaves the goals as they were."""
+    robot = Robot.from_xml_string(ARM6)
+    rng = np.random.default_rng(5)
+    tasks = _members(robot, CASES["arm6"][1], rng)
+    stacked = StackedPositionTask(tasks)
+    goals = rng.uniform(-0.5, 0.5, (len(tasks), 3))
+    stacked.set_targets(goals)
+    for t, g in zip(tasks, goals, strict=True):
+        np.testing.assert_array_equal(t.target, g)
+    q = robot.random_q(rng)
+    np.testing.assert_array_equal(
+        stacked.compute_error(robot, q), _stacked_rows(robot, tasks, q)[0]
+    )
+    with pytest.raises(InputError, match="shape"):
+        stacked.set_targets(goals[:-1])
+    bad = goals.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(InputError, match="position target 2 contains nan"):
+        stacked.set_targets(bad)
+    np.testing.assert_array_equal(tasks[2].target, goals[2])
+
+
 def test_a_copy_shares_goals_with_its_own_members() -> None:
     robot = Robot.from_xml_string(ARM6)
     tasks = _members(robot, CASES["arm6"][1], np.random.default_rng(1))

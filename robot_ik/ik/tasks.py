@@ -571,6 +571,28 @@ class StackedPositionTask(Task):
     def dim(self) -> int:
         return 3 * len(self.tasks)
 
+    def set_targets(self, targets: ArrayLike) -> None:
+        """Change every member's goal position [m] at once: ``targets`` ``(K, 3)`` in
+        member order (what each member's ``set_target`` would do, in one copy).
+
+        Raises:
+            InputError: another shape, or a value that is not finite.
+        """
+        arr = np.asarray(targets, dtype=np.float64)
+        if arr.shape != self._goals.shape:
+            raise InputError(
+                f"position targets must have shape {self._goals.shape} (one row per "
+                f"member), got {np.shape(targets)}"
+            )
+        if not math.isfinite(float(arr.sum())):  # the full check only when it may fail
+            bad = np.argwhere(~np.isfinite(arr))
+            if len(bad):
+                i, j = bad[0].tolist()
+                raise InputError(
+                    f"position target {i} contains {arr[i, j]}; every value must be finite"
+                )
+        self._goals[:] = arr
+
     @property
     def weight(self) -> float:
         """Always 1: each member's own ``weight`` weighs its rows."""

@@ -475,10 +475,14 @@ class Retargeter:
         for j in mapping.posture_gains:
             robot.joint(j)  # unknown names raise, listing the joints
         positions = [t for _, t in self._pos_tasks]
+        # One task for the position keypoints: the same rows, one call per evaluation
+        # (and one copy of a frame's goals).
+        stacked = StackedPositionTask(positions) if len(positions) > 1 else None
+        self._stacked_positions = stacked
+        self._stacked_cols = np.array([k for k, _ in self._pos_tasks], dtype=np.int64)
         self._tasks: list[Task] = [
             *(t for _, t in self._pose_tasks),
-            # One task for the position keypoints: the same rows, one call per evaluation.
-            *([StackedPositionTask(positions)] if len(positions) > 1 else positions),
+            *([stacked] if stacked is not None else positions),
             *(t for _, t in self._ori_tasks),
         ]
         if self.direction_task is not None:
@@ -843,8 +847,11 @@ class Retargeter:
         for k, pt in self._pose_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
             pt.set_target(P[k], quat)
-        for k, t in self._pos_tasks:
-            t.set_target(P[k])
+        if self._stacked_positions is not None:
+            self._stacked_positions.set_targets(P[self._stacked_cols])
+        else:
+            for k, t in self._pos_tasks:
+                t.set_target(P[k])
         for k, ot in self._ori_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
             ot.set_target(quat)
