@@ -344,7 +344,7 @@ class CollisionAvoidanceTask(Task):
         slope, for :meth:`jacobian_writer` at the same ``q``)."""
         sc = self._scratch_for(robot)
         m, data = robot.model, robot.data
-        pairs, margins, gains, ft = sc.pairs, sc.margins, sc.gains, sc.ft
+        pairs, margins, gains, ft = sc.pairs, sc.margins, sc.gains, sc.ft_rows
         k, hits, slopes = self.max_active, sc.hits, sc.slopes
         geom_distance, apart = mujoco.mj_geomDistance, kernel.boxes_apart
         pair_array = np.ascontiguousarray(self.pairs, dtype=np.int64)
@@ -363,8 +363,9 @@ class CollisionAvoidanceTask(Task):
                 if out:
                     continue
                 ga, gb = pairs[i]
-                dist = geom_distance(m, data, ga, gb, margins[i], ft[i])
-                if dist < margins[i]:
+                margin = margins[i]
+                dist = geom_distance(m, data, ga, gb, margin, ft[i])
+                if dist < margin:
                     found.append((dist, i))
             found.sort()  # the closest (the penetrating) pairs first
             hits[:] = found[:k]
@@ -434,6 +435,7 @@ class _Scratch:
         self.groups = task.groups.tolist()
         self.gains = task.penetration_gains.tolist()
         self.ft = np.zeros((len(self.pairs), 6))
+        self.ft_rows = list(self.ft)  # views of its rows, for a query to write into
         self.hits: list[tuple[float, int]] = []
         self.slopes = [0.0] * task.max_active
 
