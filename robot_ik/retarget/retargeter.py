@@ -1246,14 +1246,12 @@ class Retargeter:
                 contacts[i] = self._contact
             q, f2 = self._solve_frame(P, R, dt, None if U_all is None else U_all[i])
             Q[i] = q
-            got = self._positions()
-            reached[i] = got
-            errors[i] = (
-                float(np.linalg.norm(got[cols] - P[cols], axis=-1).mean()) if len(cols) else 0.0
-            )
+            reached[i] = self._positions()
             flags[i] = f | f2
             if progress is not None and (i % 32 == 31 or i == F - 1):
                 progress(i + 1, F)
+        if len(cols):  # the targets were changed in place (contacts, floor): P_all has them
+            errors = np.linalg.norm(reached[:, cols] - P_all[:, cols], axis=-1).mean(axis=1)
         seconds = time.perf_counter() - started
         traj = self._trajectory(human.times(), Q, errors, flags)
         report = self._report(Q, errors, reached, contacts, dt=dt, seconds=seconds)
