@@ -115,7 +115,10 @@ class DirectionTask(Task):
             )
         norm = np.linalg.norm(u, axis=1)
         ok = np.isfinite(norm) & (norm > 1e-9)
-        self._goal[ok] = u[ok] / norm[ok, None]
+        if ok.all():  # the usual case: one division, no masked copies
+            np.divide(u, norm[:, None], out=self._goal)
+        else:
+            self._goal[ok] = u[ok] / norm[ok, None]
         self._active = ok
 
     def bind(self, robot: Robot) -> None:
