@@ -355,6 +355,7 @@ def test_a_sole_one_centimetre_under_the_floor_counts(figure: Robot, soles: str)
     geo = SoleGeometry(figure, mapping)
     z0 = float(geo.lowest(geo.sole_points()).min())
     assert z0 == pytest.approx(0.01, abs=1e-9)  # 0.5 - 0.05 - 0.4 - 0.04
+    np.testing.assert_array_equal(geo.lowest_now(), geo.lowest(geo.sole_points()))
     if soles != "bodies":  # the designated point: the site, or the same point by offset
         np.testing.assert_allclose(geo.sole_points()[0], [0.03, 0.06, 0.01], atol=1e-12)
     human = _human_from(figure, _standing(figure, 10))
@@ -545,6 +546,7 @@ def test_the_lowest_point_of_a_foot_geom_is_mujocos_distance_to_the_floor(kind, 
     q[3:7] = np.asarray(r) / np.linalg.norm(r)
     robot.forward(q)
     low = float(soles.lowest(soles.sole_points())[0])
+    assert float(soles.lowest_now()[0]) == low
     mujoco.mj_collision(robot.model, robot.data)
     dists = [float(c.dist) for c in robot.data.contact[: robot.data.ncon]]
     assert dists, "MuJoCo reports the plane contact within the margin"

@@ -428,6 +428,14 @@ class SoleGeometry:
                 out[i] = d.xpos[body] + d.xmat[body].reshape(3, 3) @ local
         return out
 
+    def lowest_now(self) -> FloatArray:
+        """:meth:`lowest` of :meth:`sole_points` at the current ``robot.data`` [m], the
+        sole points computed only when a foot has no collision geometry."""
+        if not all(len(g) for g in self._geoms):
+            return self.lowest(self.sole_points())
+        m, d = self.robot.model, self.robot.data
+        return np.array([float(_lowest_z(m, d, gids).min()) for gids in self._geoms])
+
     def lowest(self, soles: FloatArray) -> FloatArray:
         """``(n_feet,)`` lowest height of each foot [m] (``soles`` where no geometry)."""
         out = soles[:, 2].copy()

@@ -1010,7 +1010,7 @@ class Retargeter:
         P = self._positions()
         low = float(P[self._point_cols, 2].min())
         if self._soles is not None:
-            low = min(low, float(self._soles.lowest(self._soles.sole_points()).min()))
+            low = min(low, float(self._soles.lowest_now().min()))
         if any(self._contact) or low < 0.0:
             return -low
         return 0.0
