@@ -502,6 +502,7 @@ class Retargeter:
         self._scalar_v = np.array([jt.dof_adr for jt in scalar], dtype=int)
         self._lower0 = robot.lower.copy()
         self._upper0 = robot.upper.copy()
+        self._leg_ranges = [(self._lower0[qi], self._upper0[qi]) for qi in self._leg_qpos]
         # The finite ends of the ranges, against which a frame's q counts as clipped.
         self._clip_lo = self._lower0[np.isfinite(self._lower0)] + 1e-9
         self._clip_hi = self._upper0[np.isfinite(self._upper0)] - 1e-9
@@ -789,7 +790,7 @@ class Retargeter:
             was = self._contact[i]
             up_ref, rel = self._foot_refs[i]
             # The sole's tilt from level: a heel coming off the floor ends the contact.
-            up_z = float(R[sole][2] @ up_ref)
+            up_z = float(R[sole, 2] @ up_ref)
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, up_z))))
             now = (
                 (z < h_off and speed < v_off and tilt < c.release_tilt)
@@ -963,8 +964,7 @@ class Retargeter:
         it against (the keypoints above it, the collision rows), inside the joint
         limits and the speed bound ``lim`` [rad] from ``q_prev``."""
         robot = self.robot
-        lim_q = np.full(robot.nq, np.inf)  # the speed bound per qpos entry [rad]
-        lim_q[self._scalar_q] = lim
+        lim_q: FloatArray | None = None  # the speed bound per qpos entry [rad], when needed
         synced = False  # robot.data at q
         for i, held in enumerate(self._contact):
             sole = self._sole_writers[i]
@@ -972,11 +972,6 @@ class Retargeter:
             if not held or sole is None or not len(cols):
                 continue
             write, e_buf, J_buf = sole
-            qi = self._leg_qpos[i]
-            lo, hi = self._lower0[qi], self._upper0[qi]
-            if q_prev is not None:  # inside the joint speed bound too
-                lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
-                hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
             if not synced:
                 robot.set_q(q)
                 synced = True
@@ -987,6 +982,14 @@ class Retargeter:
             # already on its pin needs nothing.
             if slip2 > self._replant_reach2 or slip2 <= self._replant_done2:
                 continue
+            qi = self._leg_qpos[i]
+            lo, hi = self._leg_ranges[i]
+            if q_prev is not None:  # inside the joint speed bound too
+                if lim_q is None:
+                    lim_q = np.full(robot.nq, np.inf)
+                    lim_q[self._scalar_q] = lim
+                lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
+                hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
             for _ in range(iterations):
                 J = J_buf[:, cols]
                 H = J.T @ J
