@@ -571,6 +571,28 @@ class StackedPositionTask(Task):
     def dim(self) -> int:
         return 3 * len(self.tasks)
 
+    def set_targets(self, targets: ArrayLike) -> None:
+        """Change every member's goal position [m] at once: ``targets`` ``(K, 3)`` in
+        member order (what each member's ``set_target`` would do, in one copy).
+
+        Raises:
+            InputError: another shape, or a value that is not finite.
+        """
+        arr = np.asarray(targets, dtype=np.float64)
+        if arr.shape != self._goals.shape:
+            raise InputError(
+                f"position targets must have shape {self._goals.shape} (one row per "
+                f"member), got {np.shape(targets)}"
+            )
+        if not math.isfinite(float(arr.sum())):  # the full check only when it may fail
+            bad = np.argwhere(~np.isfinite(arr))
+            if len(bad):
+                i, j = bad[0].tolist()
+                raise InputError(
+                    f"position target {i} contains {arr[i, j]}; every value must be finite"
+                )
+        self._goals[:] = arr
+
     @property
     def weight(self) -> float:
         """Always 1: each member's own ``weight`` weighs its rows."""
@@ -1015,11 +1037,12 @@ class PostureTask(Task):
     def _rows(self, robot: Robot) -> tuple[FloatArray, list[slice]]:
         """``√α · weight`` (nv,) and the dof slices of the rotational parts of ball and
         free joints that carry a gain (kept while the robot, gains and weight stay)."""
-        key = (robot, self.gains, self._weight)
         kept = self.__dict__.get("_rows_state")
-        if kept is not None and all(a is b for a, b in zip(kept[0][:2], key, strict=False)):
-            if kept[0][2] == self._weight:
+        if kept is not None:
+            k_robot, k_gains, k_weight = kept[0]
+            if k_robot is robot and k_gains is self.gains and k_weight == self._weight:
                 return kept[1], kept[2]
+        key = (robot, self.gains, self._weight)
         sq = np.sqrt(self.gain_vector(robot)) * self._weight
         blocks = [
             slice(jt.dof_adr + (3 if jt.type == "free" else 0), jt.dof_adr + jt.nv)

@@ -475,10 +475,14 @@ class Retargeter:
         for j in mapping.posture_gains:
             robot.joint(j)  # unknown names raise, listing the joints
         positions = [t for _, t in self._pos_tasks]
+        # One task for the position keypoints: the same rows, one call per evaluation
+        # (and one copy of a frame's goals).
+        stacked = StackedPositionTask(positions) if len(positions) > 1 else None
+        self._stacked_positions = stacked
+        self._stacked_cols = np.array([k for k, _ in self._pos_tasks], dtype=np.int64)
         self._tasks: list[Task] = [
             *(t for _, t in self._pose_tasks),
-            # One task for the position keypoints: the same rows, one call per evaluation.
-            *([StackedPositionTask(positions)] if len(positions) > 1 else positions),
+            *([stacked] if stacked is not None else positions),
             *(t for _, t in self._ori_tasks),
         ]
         if self.direction_task is not None:
@@ -498,6 +502,12 @@ class Retargeter:
         self._scalar_v = np.array([jt.dof_adr for jt in scalar], dtype=int)
         self._lower0 = robot.lower.copy()
         self._upper0 = robot.upper.copy()
+        self._leg_ranges = [(self._lower0[qi], self._upper0[qi]) for qi in self._leg_qpos]
+        # The finite ends of the ranges, against which a frame's q counts as clipped.
+        self._clip_lo = self._lower0[np.isfinite(self._lower0)] + 1e-9
+        self._clip_hi = self._upper0[np.isfinite(self._upper0)] - 1e-9
+        self._clip_lo_q = np.flatnonzero(np.isfinite(self._lower0))
+        self._clip_hi_q = np.flatnonzero(np.isfinite(self._upper0))
         self._problem = build_problem(robot, self._tasks, q0=self.calibration.q_ref)
         self._problem.keep_start_rows()  # for the bounded steps from the same start
         # One solve with a settle step where the method has one, else two solves.
@@ -686,6 +696,8 @@ class Retargeter:
         self._prev_sole: dict[int, list[float]] = {}
         self._contact = [False] * len(self._feet)
         self._pin: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._pin_points: dict[int, FloatArray] = {}  # a pinned foot's keypoints [m]
+        self._columns_kept: tuple[tuple[float, ...], FloatArray] | None = None
         self._release: dict[int, FloatArray] = {}
         self._leg_freeze = [0.0] * len(self._feet)
         self._pos_filter: OneEuroFilter | None = None
@@ -778,7 +790,7 @@ class Retargeter:
             was = self._contact[i]
             up_ref, rel = self._foot_refs[i]
             # The sole's tilt from level: a heel coming off the floor ends the contact.
-            up_z = float(R[sole][2] @ up_ref)
+            up_z = float(R[sole, 2] @ up_ref)
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, up_z))))
             now = (
                 (z < h_off and speed < v_off and tilt < c.release_tilt)
@@ -793,16 +805,17 @@ class Retargeter:
                 yaw = math.atan2(x[1], x[0])
                 at = P[sole] if self._q is None else self._positions()[sole]
                 pos = self._clear_of_other_foot(i, np.array([at[0], at[1], 0.0]), yaw)
-                self._pin[i] = (pos, yaw_matrix(yaw) @ cal.robot_rot[sole])
+                rot = yaw_matrix(yaw) @ cal.robot_rot[sole]
+                self._pin[i] = (pos, rot)
+                self._pin_points[i] = pos + rel @ (rot @ cal.robot_rot[sole].T).T
                 self._release.pop(i, None)
             self._contact[i] = now
             if now:
                 pos, rot = self._pin[i]
-                off = rot @ cal.robot_rot[sole].T
                 delta = pos - P[sole]
                 for k, w in self._carry[i]:
                     P[k] += w * delta
-                P[pts] = pos + rel @ off.T
+                P[pts] = self._pin_points[i]  # fixed while the pin is
                 R[sole] = rot
                 flags |= int(self._foot_flag[foot.side])
             elif was:
@@ -835,8 +848,11 @@ class Retargeter:
         for k, pt in self._pose_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
             pt.set_target(P[k], quat)
-        for k, t in self._pos_tasks:
-            t.set_target(P[k])
+        if self._stacked_positions is not None:
+            self._stacked_positions.set_targets(P[self._stacked_cols])
+        else:
+            for k, t in self._pos_tasks:
+                t.set_target(P[k])
         for k, ot in self._ori_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
             ot.set_target(quat)
@@ -892,8 +908,9 @@ class Retargeter:
             if shift != 0.0:
                 q[self._base_adr + 2] += shift
                 robot.forward(q)
-        lo, hi = self._lower0, self._upper0
-        if np.any((q <= lo + 1e-9) & np.isfinite(lo)) or np.any((q >= hi - 1e-9) & np.isfinite(hi)):
+        if (q[self._clip_lo_q] <= self._clip_lo).any() or (
+            q[self._clip_hi_q] >= self._clip_hi
+        ).any():
             flags |= int(Flag.CLIPPED)
         self._q = q
         return q, flags
@@ -914,12 +931,15 @@ class Retargeter:
         (:meth:`_replant` puts them back). Group 2 (on one leg, or a leg against the
         pelvis): all 1, since no other limb can make that room."""
         rate = dt / _FREEZE_TIME
-        scale = np.ones((3, self.robot.nv))
-        scale[:2, self._base_dofs] = 0.0
         for i, held in enumerate(self._contact):
             f = self._leg_freeze[i] + (rate if held else -rate)
             self._leg_freeze[i] = min(1.0, max(0.0, f))
         freeze = self._leg_freeze
+        kept = self._columns_kept
+        if kept is not None and kept[0] == tuple(freeze):
+            return kept[1]  # the factors depend on the freeze fractions alone
+        scale = np.ones((3, self.robot.nv))
+        scale[:2, self._base_dofs] = 0.0
         for i, f in enumerate(freeze):
             others = [g for j, g in enumerate(freeze) if j != i]
             f_other = min(others) if others else 0.0
@@ -927,6 +947,7 @@ class Retargeter:
             scale[1, self._leg_dofs[i]] = 1.0 - f * (1.0 - f_other)
         if freeze:
             scale[1, self._base_dofs] = min(freeze)
+        self._columns_kept = (tuple(freeze), scale)
         return scale
 
     def _replant(
@@ -943,8 +964,7 @@ class Retargeter:
         it against (the keypoints above it, the collision rows), inside the joint
         limits and the speed bound ``lim`` [rad] from ``q_prev``."""
         robot = self.robot
-        lim_q = np.full(robot.nq, np.inf)  # the speed bound per qpos entry [rad]
-        lim_q[self._scalar_q] = lim
+        lim_q: FloatArray | None = None  # the speed bound per qpos entry [rad], when needed
         synced = False  # robot.data at q
         for i, held in enumerate(self._contact):
             sole = self._sole_writers[i]
@@ -952,11 +972,6 @@ class Retargeter:
             if not held or sole is None or not len(cols):
                 continue
             write, e_buf, J_buf = sole
-            qi = self._leg_qpos[i]
-            lo, hi = self._lower0[qi], self._upper0[qi]
-            if q_prev is not None:  # inside the joint speed bound too
-                lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
-                hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
             if not synced:
                 robot.set_q(q)
                 synced = True
@@ -967,6 +982,14 @@ class Retargeter:
             # already on its pin needs nothing.
             if slip2 > self._replant_reach2 or slip2 <= self._replant_done2:
                 continue
+            qi = self._leg_qpos[i]
+            lo, hi = self._leg_ranges[i]
+            if q_prev is not None:  # inside the joint speed bound too
+                if lim_q is None:
+                    lim_q = np.full(robot.nq, np.inf)
+                    lim_q[self._scalar_q] = lim
+                lo = np.maximum(lo, q_prev[qi] - lim_q[qi])
+                hi = np.minimum(hi, q_prev[qi] + lim_q[qi])
             for _ in range(iterations):
                 J = J_buf[:, cols]
                 H = J.T @ J
@@ -990,7 +1013,7 @@ class Retargeter:
         P = self._positions()
         low = float(P[self._point_cols, 2].min())
         if self._soles is not None:
-            low = min(low, float(self._soles.lowest(self._soles.sole_points()).min()))
+            low = min(low, float(self._soles.lowest_now().min()))
         if any(self._contact) or low < 0.0:
             return -low
         return 0.0
@@ -1054,7 +1077,7 @@ class Retargeter:
             hi[sv] = hi_q - q[sq]
             dq = box_lsq(J, e, np.minimum(lo, 0.0), np.maximum(hi, 0.0), damping=1e-6)
             q = robot.integrate(q, dq)
-            q[sq] = np.clip(q[sq], lo_q, hi_q)
+            q[sq] = np.minimum(np.maximum(q[sq], lo_q), hi_q)  # np.clip's result, cheaper
         return q
 
     def _error(self, P: FloatArray) -> float:
@@ -1226,14 +1249,12 @@ class Retargeter:
                 contacts[i] = self._contact
             q, f2 = self._solve_frame(P, R, dt, None if U_all is None else U_all[i])
             Q[i] = q
-            got = self._positions()
-            reached[i] = got
-            errors[i] = (
-                float(np.linalg.norm(got[cols] - P[cols], axis=-1).mean()) if len(cols) else 0.0
-            )
+            reached[i] = self._positions()
             flags[i] = f | f2
             if progress is not None and (i % 32 == 31 or i == F - 1):
                 progress(i + 1, F)
+        if len(cols):  # the targets were changed in place (contacts, floor): P_all has them
+            errors = np.linalg.norm(reached[:, cols] - P_all[:, cols], axis=-1).mean(axis=1)
         seconds = time.perf_counter() - started
         traj = self._trajectory(human.times(), Q, errors, flags)
         report = self._report(Q, errors, reached, contacts, dt=dt, seconds=seconds)
