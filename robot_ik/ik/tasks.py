@@ -37,7 +37,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from functools import partial
 from math import sqrt
-from typing import Literal
+from typing import Any, Literal, TypeVar
 
 import mujoco
 import numpy as np
@@ -175,6 +175,8 @@ def _goal_values(quat: ArrayLike, what: str) -> list[float]:
 # What tasks keep between calls for one robot (never copied or pickled).
 _SCRATCH_KEYS = frozenset({"_scratch", "_rows_state", "_writer_state"})
 
+S = TypeVar("S")
+
 
 # -------------------------------------------------------------------- the base
 class Task(ABC):
@@ -239,6 +241,16 @@ class Task(ABC):
     def dofs(self, robot: Robot) -> set[int]:
         """The dofs that move the task's error (a solver moves only these)."""
         return set(robot.frame_dofs(self.frame)) if self.frame is not None else set()
+
+    def scratch_for(self, robot: Robot, make: Callable[[], S]) -> S:
+        """What the task's two writers share for ``robot``: ``make()``'s object (it has a
+        ``robot`` attribute), made on first use and again for another robot; kept under a
+        scratch key, so never copied or pickled with the task."""
+        sc: Any = self.__dict__.get("_scratch")
+        if sc is None or sc.robot is not robot:
+            sc = make()
+            self.__dict__["_scratch"] = sc
+        return sc
 
     def bind(self, robot: Robot) -> None:
         """Check the task against ``robot`` (frame names, sizes); raise if it does not fit.
@@ -622,11 +634,7 @@ class StackedPositionTask(Task):
         self.jacobian_writer(robot, J)()
 
     def _scratch_for(self, robot: Robot) -> _StackScratch:
-        sc: _StackScratch | None = self.__dict__.get("_scratch")
-        if sc is None or sc.robot is not robot:
-            sc = _StackScratch(robot, *self._points(robot))
-            self.__dict__["_scratch"] = sc
-        return sc
+        return self.scratch_for(robot, lambda: _StackScratch(robot, *self._points(robot)))
 
     def error_writer(self, robot: Robot, e: FloatArray) -> ErrorWriter:
         sc = self._scratch_for(robot)

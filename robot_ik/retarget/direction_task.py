@@ -168,11 +168,7 @@ class DirectionTask(Task):
     def _scratch_for(self, robot: Robot) -> _Scratch:
         """The buffers the error and Jacobian writers share for ``robot`` (made on first
         use)."""
-        sc: _Scratch | None = self.__dict__.get("_scratch")
-        if sc is None or sc.robot is not robot:
-            sc = _Scratch(robot, self)
-            self.__dict__["_scratch"] = sc
-        return sc
+        return self.scratch_for(robot, lambda: _Scratch(robot, self))
 
 
 class _Scratch:
