@@ -36,7 +36,7 @@ framing, checked against the vendor SDKs' packet bytes in the tests.
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -56,10 +56,13 @@ class _Cache(Generic[V]):
         self.limit = limit
         self.items: dict[tuple[Any, ...], V] = {}
 
-    def put(self, key: tuple[Any, ...], value: V) -> V:
-        if len(self.items) >= self.limit:
-            self.items.clear()
-        self.items[key] = value
+    def get(self, key: tuple[Any, ...], make: Callable[[], V]) -> V:
+        """The value kept for ``key``, or ``make()``'s, kept (all dropped at the limit)."""
+        value = self.items.get(key)
+        if value is None:
+            if len(self.items) >= self.limit:
+                self.items.clear()
+            value = self.items[key] = make()
         return value
 
 
@@ -184,7 +187,34 @@ class SyncTemplates:
     write: SyncWriteTemplate | None
 
 
-class FeetechPackets:
+class _SyncReads:
+    """The Sync Read side both protocols' packet builders share: one template per
+    (address, size, ids) on bytes values, and the parse of a healthy chain's replies."""
+
+    protocol: str
+
+    def __init__(self) -> None:
+        self._reads: _Cache[SyncReadTemplate] = _Cache()
+
+    def read_template(self, address: int, size: int, ids: Sequence[int]) -> SyncReadTemplate:
+        """The (Fast, on Dynamixel) Sync Read of ``ids`` on bytes values (made once per
+        address, size, ids)."""
+        return self._reads.get(
+            (address, size, *ids),
+            lambda: SyncReadTemplate(self.protocol, address, size, ids, code=f"{size}s"),
+        )
+
+    def parse_replies(
+        self, buf: bytes | bytearray, ids: Sequence[int], size: int
+    ) -> Replies | None:
+        """The replies in ``buf`` if it holds exactly a healthy chain's reply (Feetech: one
+        clean status packet per servo, in order; Dynamixel: one Fast Sync Read reply with
+        each listed servo once, in order, packet CRC right); None otherwise (the SDK's
+        parser takes over)."""
+        return _replies(self.read_template(0, size, ids).parse(buf), ids)
+
+
+class FeetechPackets(_SyncReads):
     """Sync Write / Sync Read packets of the Feetech SCS/STS protocol, on bytes values.
 
     Layout (Feetech memory-table documentation)::
@@ -196,23 +226,11 @@ class FeetechPackets:
 
     protocol = "feetech"
 
-    def __init__(self) -> None:
-        self._reads: _Cache[SyncReadTemplate] = _Cache()
-
     @staticmethod
     def sync_write(address: int, size: int, data: Mapping[int, bytes]) -> bytes:
         """The Sync Write packet of ``{id: size data bytes}``."""
         template = SyncWriteTemplate("feetech", address, size, list(data), code=f"{size}s")
         return template.packet(list(data.values()))
-
-    def read_template(self, address: int, size: int, ids: Sequence[int]) -> SyncReadTemplate:
-        """The Sync Read of ``ids`` on bytes values (made once per address, size, ids)."""
-        key = (address, size, *ids)
-        template = self._reads.items.get(key)
-        if template is None:
-            template = SyncReadTemplate(self.protocol, address, size, ids, code=f"{size}s")
-            self._reads.put(key, template)
-        return template
 
     def sync_read(self, address: int, size: int, ids: Sequence[int]) -> bytes:
         """The Sync Read request (the same packet at every tick: made once)."""
@@ -223,15 +241,8 @@ class FeetechPackets:
         """Bytes of the ``n`` replies to a Sync Read of ``size`` bytes."""
         return n * (6 + size)
 
-    def parse_replies(
-        self, buf: bytes | bytearray, ids: Sequence[int], size: int
-    ) -> Replies | None:
-        """The replies in ``buf`` if it holds exactly one clean reply per servo, in
-        order; None otherwise (the SDK's parser takes over)."""
-        return _replies(self.read_template(0, size, ids).parse(buf), ids)
 
-
-class DynamixelPackets:
+class DynamixelPackets(_SyncReads):
     """Sync Write / Fast Sync Read packets of Dynamixel Protocol 2.0, on bytes values.
 
     Layout (ROBOTIS e-manual, Protocol 2.0)::
@@ -248,51 +259,30 @@ class DynamixelPackets:
     protocol = "dynamixel"
 
     def __init__(self) -> None:
+        super().__init__()
         self._requests: _Cache[bytes] = _Cache()
         self._writes: _Cache[SyncWriteTemplate] = _Cache()
-        self._reads: _Cache[SyncReadTemplate] = _Cache()
 
     def sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> bytes:
         """The Sync Write packet of ``{id: size data bytes}``."""
-        key = (address, size, *data)
-        template = self._writes.items.get(key)
-        if template is None:
-            template = SyncWriteTemplate(self.protocol, address, size, list(data), code=f"{size}s")
-            self._writes.put(key, template)
+        template = self._writes.get(
+            (address, size, *data),
+            lambda: SyncWriteTemplate(self.protocol, address, size, list(data), code=f"{size}s"),
+        )
         return template.packet(list(data.values()))
-
-    def read_template(self, address: int, size: int, ids: Sequence[int]) -> SyncReadTemplate:
-        """The Fast Sync Read of ``ids`` on bytes values (made once per address, size, ids)."""
-        key = (address, size, *ids)
-        template = self._reads.items.get(key)
-        if template is None:
-            template = SyncReadTemplate(self.protocol, address, size, ids, code=f"{size}s")
-            self._reads.put(key, template)
-        return template
 
     def sync_read(self, address: int, size: int, ids: Sequence[int], *, fast: bool) -> bytes:
         """The (Fast) Sync Read request (the same packet at every tick: made once)."""
         if fast:
             return self.read_template(address, size, ids).request
-        key = (address, size, *ids)
-        packet = self._requests.items.get(key)
-        if packet is None:
-            params = _word(address) + _word(size) + bytes(ids)
-            packet = dxl_codec.encode(dxl_codec.BROADCAST_ID, dxl_codec.INST_SYNC_READ, params)
-            self._requests.put(key, packet)
-        return packet
+        return self._requests.get(
+            (address, size, *ids), lambda: _plain_sync_read(address, size, ids)
+        )
 
     @staticmethod
     def reply_size(size: int, n: int) -> int:
         """Bytes of the one Fast Sync Read reply for ``n`` servos of ``size`` bytes."""
         return 8 + n * (size + 4)
-
-    def parse_replies(
-        self, buf: bytes | bytearray, ids: Sequence[int], size: int
-    ) -> Replies | None:
-        """The blocks of a clean Fast Sync Read reply in ``buf`` (each listed servo
-        once, in order, packet CRC right); None otherwise (the SDK's parser takes over)."""
-        return _replies(self.read_template(0, size, ids).parse(buf), ids)
 
 
 def _replies(parsed: Parsed | None, ids: Sequence[int]) -> Replies | None:
@@ -301,6 +291,12 @@ def _replies(parsed: Parsed | None, ids: Sequence[int]) -> Replies | None:
         return None
     errors, values = parsed
     return {sid: (values[k], errors[k]) for k, sid in enumerate(ids)}
+
+
+def _plain_sync_read(address: int, size: int, ids: Sequence[int]) -> bytes:
+    """The Protocol 2.0 (plain) Sync Read request of ``ids``."""
+    params = _word(address) + _word(size) + bytes(ids)
+    return dxl_codec.encode(dxl_codec.BROADCAST_ID, dxl_codec.INST_SYNC_READ, params)
 
 
 def _word(value: int) -> bytes:
