@@ -29,6 +29,7 @@ from robot_ik.stream import (
     encode,
     stream_frames,
 )
+from robot_ik.stream.sender import session_seq
 
 KEY = b"0123456789abcdef-test-key"
 OTHER_KEY = b"fedcba9876543210-other-key"
@@ -223,6 +224,24 @@ def test_reset_forgets_the_replay_state(raw: Callable[[UdpReceiver, bytes], None
         raw(rx, encode(frame(1)))  # a new session starting over
         assert rx.wait_for(handled(2), TIMEOUT)
         assert rx.stats.replayed == 0 and rx.latest().seq == 1  # type: ignore[union-attr]
+
+
+def test_a_new_sender_session_is_a_restart_not_a_billion_missed_frames(
+    raw: Callable[[UdpReceiver, bytes], None],
+) -> None:
+    """Regression: a sender's session starts its sequence numbers from the wall clock
+    [us], so the first frame of a new session after one with small numbers showed up as
+    about 1.8e15 missed frames in the teleop summary."""
+    with receiver() as rx:
+        raw(rx, encode(frame(1)))
+        raw(rx, encode(frame(session_seq(), t=2.0)))  # a sender started a session just now
+        assert rx.wait_for(handled(2), TIMEOUT)
+        assert (rx.stats.accepted, rx.stats.missed, rx.stats.restarts) == (2, 0, 1)
+        last = rx.stats.last_seq
+        assert last is not None
+        raw(rx, encode(frame(last + 6, t=3.0)))  # five frames of the session lost on the way
+        assert rx.wait_for(handled(3), TIMEOUT)
+        assert (rx.stats.missed, rx.stats.restarts) == (5, 1)
 
 
 def test_a_failing_on_frame_callback_does_not_stop_the_receiver(

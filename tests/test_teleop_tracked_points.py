@@ -201,8 +201,11 @@ def test_sender_to_teleop_with_three_points_only(mocap_dir: Path, tmp_path: Path
     teleop = [sys.executable, "-m", "robot_ik", "teleop", "--robot", "op3", "--bus", "sim",
               "--source", address, "--sparse", "head,hands", "--rate", "100",
               "--json", "--record", str(rec)]  # fmt: skip
+    # At 50 frames/s (the clip's 120 would last 2.9 s), a loop on a loaded host that
+    # runs at a third of its rate still uses over 100 frames.
     sender = [sys.executable, "-m", "robot_ik", "stream", str(mocap_dir / "cmu_02_01_walk.bvh"),
-              "--to", address, "--only", ",".join(THREE), "--codec", "binary"]  # fmt: skip
+              "--to", address, "--only", ",".join(THREE), "--codec", "binary",
+              "--rate", "50"]  # fmt: skip
     loop = subprocess.Popen(teleop, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     send = None
     try:
@@ -232,6 +235,8 @@ def test_sender_to_teleop_with_three_points_only(mocap_dir: Path, tmp_path: Path
     doc = json.loads(out)
     assert doc["reason"] == "SIGTERM received"
     assert doc["stream"]["malformed"] == 1  # the garbage datagram, counted
+    # the head-alone frame (seq 1), then the sender's session: a restart, not lost frames
+    assert doc["stream"]["restarts"] == 1 and doc["stream"]["missed"] == 0, doc["stream"]
     assert doc["frames_refused"] == 1  # the head alone, refused by the targeter
     assert doc["frames_used"] > 100, json.dumps(doc)
     assert doc["interventions_by_kind"]["non_finite"] == 0

@@ -224,7 +224,7 @@ def _print_result(
     }
     stats = getattr(source, "stats", None)
     if stats is not None and hasattr(stats, "dropped"):
-        fields = ("datagrams", "accepted", "stale", "missed", *_DROP_REASONS)
+        fields = ("datagrams", "accepted", "stale", "missed", "restarts", *_DROP_REASONS)
         doc["stream"] = {f: getattr(stats, f) for f in fields} | {"dropped": stats.dropped}
     print(json_text(doc, indent=2))
 

@@ -46,6 +46,9 @@ DEFAULT_MAX_SIZE = 32768
 MAX_UDP_PAYLOAD = 65507
 """Largest IPv4 UDP payload [bytes]."""
 _POLL_S = 0.05
+SESSION_JUMP_RATE = 10_000.0
+"""A sequence gap larger than this rate [frames/s] times the seconds since the previous
+frame (plus one second) is a new sender session, not lost frames [Hz]."""
 _RCVBUF = 1 << 20
 
 
@@ -61,6 +64,11 @@ class ReceiverStats:
         ignored: valid datagrams that carried no frame (VMC status messages).
         missed: frames that never arrived, from the gaps in the sequence numbers of
             consecutive accepted frames (lost in the network, or dropped here).
+        restarts: sender sessions begun after the first one: a jump in the sequence
+            numbers no loss could explain (more than :data:`SESSION_JUMP_RATE` frames
+            per second since the previous frame, one second of slack). A sender starts
+            each session from the wall clock, so its first frame jumps by about a
+            million per second since the last session began; that jump is not loss.
         malformed: dropped: not a valid frame (garbage, truncation, NaN, bad names).
         oversized: dropped: larger than ``max_size``.
         replayed: dropped: sequence number not newer, or timestamp too old.
@@ -75,6 +83,7 @@ class ReceiverStats:
     stale: int = 0
     ignored: int = 0
     missed: int = 0
+    restarts: int = 0
     malformed: int = 0
     oversized: int = 0
     replayed: int = 0
@@ -280,12 +289,16 @@ class FrameReceiver:
             if not replay:
                 stale = s.stale + (0 if self._read else 1)
                 gap = 0 if s.last_seq is None else frame.seq - s.last_seq - 1
+                restart = s.last_arrival is not None and gap > SESSION_JUMP_RATE * (
+                    now - s.last_arrival + 1.0
+                )
                 self._stats = _replace(
                     s,
                     datagrams=s.datagrams + 1,
                     accepted=s.accepted + 1,
                     stale=stale,
-                    missed=s.missed + gap,
+                    missed=s.missed + (0 if restart else gap),
+                    restarts=s.restarts + restart,
                     last_seq=frame.seq,
                     last_arrival=now,
                 )
