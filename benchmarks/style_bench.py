@@ -61,6 +61,7 @@ from robot_ik.ik import (  # noqa: E402
     build_problem,
     solve_problem,
 )
+from robot_ik.ik.style import advance_tasks  # noqa: E402
 from robot_ik.mocap import Motion, figure_from_motion, read_bvh  # noqa: E402
 from robot_ik.mocap.augment import mirror_motion  # noqa: E402
 from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate  # noqa: E402
@@ -114,6 +115,7 @@ def track(
         res = solve_problem(prob, method="dls", max_iter=FIRST_ITER if i == 0 else 30, pos_tol=1e-3)
         times.append(time.perf_counter() - t0)
         q = np.array(res.q)
+        advance_tasks(soft, robot, q)
         body.append(np.linalg.norm(body_positions(robot, q) - body_positions(robot, Q[i]), axis=1))
         reach.append(res.position_error)
     by_body = np.mean(body, axis=0)

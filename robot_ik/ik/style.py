@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError, ModelError
-from robot_ik.ik.tasks import Writer, WriterTask, check_weight, so3_jacobian_inverse
+from robot_ik.ik.tasks import Task, Writer, WriterTask, check_weight, so3_jacobian_inverse
 from robot_ik.robot import Joint, Robot
 
 log = logging.getLogger(__name__)
@@ -69,6 +69,7 @@ __all__ = [
     "PRIOR_METHODS",
     "StylePrior",
     "StyleTask",
+    "advance_tasks",
     "bundled_prior",
     "bundled_priors",
     "load_prior",
@@ -449,6 +450,98 @@ def _gp_model(
     return _GP(mean, X, Yc, w, a, b, g, Kinv, Kinv @ Yc, (Yc + mean) * w)
 
 
+# ------------------------------------------------------------------- dynamics
+@dataclass(frozen=True)
+class _Dynamics:
+    """A linear dynamical model of the examples' latent coordinates ``z = Pᵀ (y - μ)``
+    (``P``: the k principal directions of the features): with the history
+    ``h_t = [z_{t-s}; z_{t-2s}; …; z_{t-ps}]`` of the last ``p`` tracked frames (``s``
+    example frames apart), ``z_t ~ N(A h_t + b, Q)``. The residual
+    ``r = L⁻¹ (z_t - A h_t - b)`` with ``Q = L Lᵀ`` gives ``½‖r‖² = -ln p(z_t | h_t)``
+    up to a constant."""
+
+    mean: FloatArray  # (D,) μ
+    basis: FloatArray  # (D, k) P
+    A: FloatArray  # (k, p k)
+    b: FloatArray  # (k,)
+    noise: FloatArray  # (k, k) Q
+    step: int  # s: example frames between two tracked frames
+    whiten: FloatArray = field(repr=False)  # (k, k) L⁻¹
+
+    @property
+    def order(self) -> int:
+        return self.A.shape[1] // self.A.shape[0]
+
+    @property
+    def dim(self) -> int:
+        return self.A.shape[0]
+
+    def latent(self, y: FloatArray) -> FloatArray:
+        """``z = Pᵀ (y - μ)`` (k,) of features ``y`` (D,)."""
+        return self.basis.T @ (y - self.mean)
+
+    def predict(self, history: Sequence[FloatArray]) -> FloatArray:
+        """The predicted latent ``A h + b`` from the last ``p`` latents, newest last."""
+        h = np.concatenate([history[-1 - i] for i in range(self.order)])
+        return self.A @ h + self.b
+
+    def residual(self, y: FloatArray, pred: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``r = L⁻¹ (z - pred)`` and ``∂r/∂y`` (k, D)."""
+        Ry = self.whiten @ self.basis.T
+        return Ry @ (y - self.mean) - self.whiten @ pred, Ry
+
+
+def _dynamics_model(
+    mean: FloatArray, basis: FloatArray, A: FloatArray, b: FloatArray, noise: FloatArray, step: int
+) -> _Dynamics:
+    L = np.linalg.cholesky(noise)
+    return _Dynamics(mean, basis, A, b, noise, int(step), np.linalg.inv(L))
+
+
+def _fit_dynamics(
+    clips: Sequence[FloatArray],
+    *,
+    variance_kept: float,
+    order: int,
+    step: int,
+    process_noise: float,
+) -> _Dynamics:
+    """Least-squares ``A, b`` and the residual covariance ``Q`` (plus ``process_noise``
+    on its diagonal) of the latent trajectories of feature sequences ``clips`` (each
+    (F_i, D); no transition crosses from one clip into the next)."""
+    if order < 1 or step < 1:
+        raise InputError(f"dynamics order and step must be >= 1; got {order} and {step}")
+    if not process_noise >= 0.0:
+        raise InputError(f"process_noise must be >= 0 [rad²]; got {process_noise}")
+    Y = np.concatenate(clips)
+    mean = Y.mean(axis=0)
+    lam, U = np.linalg.eigh(np.cov(Y, rowvar=False, bias=True).reshape(Y.shape[1], -1))
+    lam, U = np.maximum(lam[::-1], 0.0), U[:, ::-1]
+    share = np.cumsum(lam) / max(float(lam.sum()), 1e-300)
+    k = min(int(np.searchsorted(share, variance_kept) + 1), Y.shape[1])
+    basis = U[:, :k]
+    H, Z = [], []
+    lag = order * step
+    for c in clips:
+        z = (c - mean) @ basis
+        for t in range(lag, len(z)):
+            H.append(np.concatenate([z[t - (i + 1) * step] for i in range(order)]))
+            Z.append(z[t])
+    if len(Z) <= order * k + 1:
+        raise InputError(
+            f"dynamics of order {order} over {k} latent dimensions need more than "
+            f"{order * k + 1} transitions {step} frames apart within one clip; the "
+            f"examples have {len(Z)}"
+        )
+    Hb = np.hstack([np.array(H), np.ones((len(H), 1))])
+    Zs = np.array(Z)
+    ridge = 1e-9 * float(np.trace(Hb.T @ Hb)) / Hb.shape[1]
+    coef = np.linalg.solve(Hb.T @ Hb + ridge * np.eye(Hb.shape[1]), Hb.T @ Zs)  # (p k + 1, k)
+    E = Zs - Hb @ coef
+    noise = E.T @ E / len(E) + max(process_noise, 1e-10) * np.eye(k)
+    return _dynamics_model(mean, basis, coef[:-1].T, coef[-1], noise, step)
+
+
 # ----------------------------------------------------------------- the prior
 class StylePrior:
     """A pose prior learned from example poses of one robot (or human figure).
@@ -472,6 +565,7 @@ class StylePrior:
         reference: FloatArray,
         model: _PCA | _GP,
         base_joint: str | None = None,
+        dynamics: _Dynamics | None = None,
     ) -> None:
         self.method: PriorMethod = method
         self.robot_name = str(robot_name)
@@ -480,6 +574,7 @@ class StylePrior:
         self.reference = np.array(reference, dtype=float)  # the joints' qpos, concatenated
         self._model = model
         self.base_joint = base_joint
+        self._dynamics = dynamics
         self._bound: tuple[Robot, _Features] | None = None
 
     # ---------------------------------------------------------------- fitting
@@ -499,6 +594,9 @@ class StylePrior:
         max_iter: int = 300,
         seed: int = 0,
         base: bool = True,
+        dynamics_order: int = 0,
+        dynamics_step: int = 1,
+        process_noise: float = 0.0,
     ) -> StylePrior:
         """Learn a prior from example poses.
 
@@ -518,6 +616,13 @@ class StylePrior:
             max_iter: L-BFGS iterations of the SGPLVM fit.
             seed: seed of the active-set choice.
             base: with a free base, model its height and tilt (three features) too.
+            dynamics_order: with ``p > 0``, also learn a latent linear dynamical model of
+                order ``p`` from the examples as trajectories (each array of a list is
+                one clip; see :meth:`predict`), which a :class:`StyleTask` uses to
+                condition each tracked frame on the previous ones.
+            dynamics_step: example frames between two tracked frames (the tracked
+                sequence's frame period over the examples').
+            process_noise: variance added to the dynamics' process noise [rad²].
 
         Raises:
             InputError: bad examples, too few of them, an unknown method or joint.
@@ -526,7 +631,8 @@ class StylePrior:
             raise InputError(
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
-        Q = _examples(examples, robot)
+        clips = _clips(examples, robot)
+        Q = _examples(clips, robot)
         chosen = _prior_joints(robot, joints)
         ref = robot.q_neutral
         for jt in chosen:
@@ -546,7 +652,17 @@ class StylePrior:
         )
         feats = prior._features(robot)
         buf = np.zeros(robot.nv)
-        Y = np.array([feats.y(robot.model, q, buf) for q in Q])
+        D = feats.nb + len(feats.dofs)
+        Yc = [np.array([feats.y(robot.model, q, buf) for q in c]).reshape(-1, D) for c in clips]
+        Y = np.concatenate(Yc)
+        if dynamics_order:
+            prior._dynamics = _fit_dynamics(
+                Yc,
+                variance_kept=variance_kept,
+                order=dynamics_order,
+                step=dynamics_step,
+                process_noise=process_noise,
+            )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
         else:
@@ -592,6 +708,40 @@ class StylePrior:
         feats = self._features(robot)
         y = self.features(robot, q)
         return feats.jac(y, robot.check_q(q), robot.nv).T @ self._model.nll(y)[1]
+
+    @property
+    def dynamics_order(self) -> int:
+        """Order ``p`` of the latent dynamics (0: a static prior)."""
+        return 0 if self._dynamics is None else self._dynamics.order
+
+    @property
+    def dynamics_step(self) -> int:
+        """Example frames between two tracked frames of the dynamics (0: none)."""
+        return 0 if self._dynamics is None else self._dynamics.step
+
+    def predict(self, robot: Robot, previous: Sequence[ArrayLike]) -> FloatArray:
+        """The dynamics' predicted features (D,) of the next tracked frame: the mean of
+        ``z_t`` given the last :attr:`dynamics_order` configurations (oldest first),
+        mapped back as ``μ + P z`` (the features off the latent subspace at ``μ``).
+
+        Raises:
+            InputError: the prior has no dynamics, or too few previous frames.
+        """
+        dyn = self._dynamics_or_raise()
+        if len(previous) < dyn.order:
+            raise InputError(
+                f"the dynamics of order {dyn.order} need {dyn.order} previous frames; "
+                f"got {len(previous)}"
+            )
+        hist = [dyn.latent(self.features(robot, q)) for q in previous]
+        return np.asarray(dyn.mean + dyn.basis @ dyn.predict(hist))
+
+    def _dynamics_or_raise(self) -> _Dynamics:
+        if self._dynamics is None:
+            raise InputError(
+                "this prior has no dynamics; fit one with StylePrior.fit(..., dynamics_order=2)"
+            )
+        return self._dynamics
 
     def _features(self, robot: Robot) -> _Features:
         if self._bound is not None and self._bound[0] is robot:
@@ -649,6 +799,16 @@ class StylePrior:
                 "w": m.w,
                 "hyper": np.array([m.alpha, m.beta, m.gamma]),
             }
+        if self._dynamics is not None:
+            d = self._dynamics
+            arrays |= {
+                "dyn_mean": d.mean,
+                "dyn_basis": d.basis,
+                "dyn_A": d.A,
+                "dyn_b": d.b,
+                "dyn_noise": d.noise,
+                "dyn_step": np.array(d.step),
+            }
         with p.open("wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
         return p
@@ -681,6 +841,16 @@ class StylePrior:
             model = _gp_model(data["mean"], data["X"], data["Yc"], data["w"], a, b, g)
         else:
             raise ModelError(f"{p}: unknown prior method {method!r}; methods: pca, sgplvm")
+        dynamics = None
+        if "dyn_A" in data:
+            dynamics = _dynamics_model(
+                data["dyn_mean"],
+                data["dyn_basis"],
+                data["dyn_A"],
+                data["dyn_b"],
+                data["dyn_noise"],
+                int(data["dyn_step"]),
+            )
         return cls(
             method,  # type: ignore[arg-type]
             robot_name=str(data["robot"]),
@@ -689,20 +859,33 @@ class StylePrior:
             reference=data["reference"],
             model=model,
             base_joint=str(data["base_joint"]) or None if "base_joint" in data else None,
+            dynamics=dynamics,
         )
 
     def __repr__(self) -> str:
         return (
             f"StylePrior(method={self.method!r}, robot={self.robot_name!r}, "
-            f"features={self.num_features})"
+            f"features={self.num_features}, dynamics_order={self.dynamics_order})"
         )
 
 
-def _examples(examples: ArrayLike | Sequence[ArrayLike], robot: Robot) -> FloatArray:
+def _clips(examples: ArrayLike | Sequence[ArrayLike], robot: Robot) -> list[FloatArray]:
+    """The examples as a list of clips, each (F_i, nq)."""
     if isinstance(examples, list | tuple) and examples and np.ndim(examples[0]) == 2:
-        arr = np.concatenate([np.asarray(e, dtype=float) for e in examples])
+        clips = [np.asarray(e, dtype=float) for e in examples]
     else:
-        arr = np.asarray(examples, dtype=float)
+        clips = [np.asarray(examples, dtype=float)]
+    bad = [c.shape for c in clips if c.ndim != 2 or c.shape[1] != robot.nq]
+    if bad:
+        raise InputError(
+            f"examples must be configurations of robot {robot.name!r}, shape (F, {robot.nq}); "
+            f"got {bad[0]}"
+        )
+    return clips
+
+
+def _examples(clips: list[FloatArray], robot: Robot) -> FloatArray:
+    arr = np.concatenate(clips)
     if arr.ndim != 2 or arr.shape[1] != robot.nq:
         raise InputError(
             f"examples must be configurations of robot {robot.name!r}, shape (F, {robot.nq}); "
@@ -751,23 +934,57 @@ class StyleTask(WriterTask):
     ``‖e‖² = 2 w² NLL(q) + const``: a Gauss-Newton method (``dls``, ``nullspace``)
     steps along the likelihood, ``optimize`` minimizes it with the other tasks.
 
+    With a prior that has dynamics (``StylePrior.fit(..., dynamics_order=p)``), a
+    tracking loop calls :meth:`advance` with each frame's solved pose; the task then adds
+    the rows ``w_d L⁻¹ (z(q) - A h - b)`` of the dynamics given the last ``p`` frames
+    (only past frames: the loop is causal), so that ``‖e‖²/2w²`` is the static NLL plus
+    ``w_d²`` times ``-ln p(z_t | h_t)``. Until ``p`` frames have been advanced those rows
+    are zero.
+
     Args:
         prior: a fitted :class:`StylePrior`.
         weight: row weight (≥ 0). Its residual is in standard deviations of the examples,
             so against position tasks in metres 0.001-0.01 lets the points win; as the
             second level of ``nullspace`` about 0.01 keeps the damped solve well scaled.
+        dynamics_weight: weight ``w_d`` (≥ 0) of the dynamics' rows relative to the
+            static prior's (0: the static prior only).
     """
 
-    def __init__(self, prior: StylePrior, *, weight: float = 1.0) -> None:
+    def __init__(
+        self, prior: StylePrior, *, weight: float = 1.0, dynamics_weight: float = 1.0
+    ) -> None:
         if not isinstance(prior, StylePrior):
             raise InputError(f"a StyleTask needs a StylePrior, got {type(prior).__name__}")
         self.prior = prior
         self.weight = check_weight(weight)
+        self.dynamics_weight = check_weight(dynamics_weight, "dynamics_weight")
         self._latent = _LatentState()  # the last inner minimizer (SGPLVM warm start)
+        self._history: list[FloatArray] = []  # latents of the last frames, newest last
+        self._pred: FloatArray | None = None  # the dynamics' prediction from _history
+
+    @property
+    def _dyn(self) -> _Dynamics | None:
+        d = self.prior._dynamics
+        return d if d is not None and self.dynamics_weight > 0 else None
 
     @property
     def dim(self) -> int:
-        return self.prior.residual_dim
+        d = self._dyn
+        return self.prior.residual_dim + (0 if d is None else d.dim)
+
+    def advance(self, robot: Robot, q: ArrayLike) -> None:
+        """Take ``q`` (nq,) as the pose of the frame just tracked: the next solves'
+        dynamics rows condition on it (no effect without dynamics)."""
+        d = self._dyn
+        if d is None:
+            return
+        self._history = [*self._history, d.latent(self.prior.features(robot, q))][-d.order :]
+        self._pred = d.predict(self._history) if len(self._history) == d.order else None
+
+    def reset(self) -> None:
+        """Forget the tracked frames (a new sequence starts) and the latent warm start."""
+        self._history, self._pred = [], None
+        self._latent = _LatentState()
 
     def bind(self, robot: Robot) -> None:
         self.prior._features(robot)
@@ -779,18 +996,37 @@ class StyleTask(WriterTask):
         feats = self.prior._features(robot)
         model, data, nv = robot.model, robot.data, robot.nv
         res = self.prior._model.residual
-        w = self.weight
+        n = self.prior.residual_dim
         state = self._latent
         buf = np.zeros(nv)
 
         def write() -> tuple[float, float]:
+            w = self.weight
             y = feats.y(model, data.qpos, buf)
             r, Ry = res(y, state)
-            e[:] = w * r
-            J[:] = (w * Ry) @ feats.jac(y, data.qpos, nv)
+            Jy = feats.jac(y, data.qpos, nv)
+            e[:n] = w * r
+            J[:n] = (w * Ry) @ Jy
+            dyn, pred = self._dyn, self._pred
+            if dyn is not None:
+                if pred is None:
+                    e[n:], J[n:] = 0.0, 0.0
+                else:
+                    rd, Rd = dyn.residual(y, pred)
+                    wd = w * self.dynamics_weight
+                    e[n:] = wd * rd
+                    J[n:] = (wd * Rd) @ Jy
             return 0.0, 0.0
 
         return write
+
+
+def advance_tasks(tasks: Sequence[Task], robot: Robot, q: ArrayLike) -> None:
+    """Call :meth:`StyleTask.advance` of every style task among ``tasks`` with the
+    pose ``q`` of the frame just tracked (for a tracking loop's list of tasks)."""
+    for t in tasks:
+        if isinstance(t, StyleTask):
+            t.advance(robot, q)
 
 
 # ------------------------------------------------------------- bundled priors
