@@ -61,7 +61,7 @@ from robot_ik.ik import (  # noqa: E402
     build_problem,
     solve_problem,
 )
-from robot_ik.ik.style import advance_tasks  # noqa: E402
+from robot_ik.ik.style import advance_tasks, observe_tasks  # noqa: E402
 from robot_ik.mocap import Motion, figure_from_motion, read_bvh  # noqa: E402
 from robot_ik.mocap.augment import mirror_motion  # noqa: E402
 from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate  # noqa: E402
@@ -77,6 +77,11 @@ TRAIN, TEST = "cmu_131_01_walk_3dsmax.bvh", "cmu_02_01_walk.bvh"
 POINTS = ("head", "l_hand", "r_hand")
 PLAIN_WEIGHTS = (0.0003, 0.001, 0.003, 0.01, 0.03)
 STYLE_WEIGHTS = (0.0001, 0.0003, 0.001, 0.003)
+DYNAMICS_WEIGHTS = (0.3, 1.0)
+PROCESS_NOISES = (0.0, 1e-3)  # [rad²]
+MATCH_WEIGHTS = (1.0, 3.0, 10.0)  # relative to the static prior's weight
+MATCH_KS = (10, 20)
+MATCH_LAGS = ((), (2, 4, 8))  # [tracked frames]
 CV_FOLDS = 4
 TIME_REPEATS = 3
 FIRST_ITER = 200
@@ -108,8 +113,10 @@ def track(
     q[:3] = Q[0, :3]
     body, reach, times = [], [], []
     for i in range(0, len(Q), every):
-        for t, f in zip(points, POINTS, strict=True):
-            t.set_target(robot.frame_pose(Q[i], f)[0])
+        P = np.array([robot.frame_pose(Q[i], f)[0] for f in POINTS])
+        for t, p in zip(points, P, strict=True):
+            t.set_target(p)
+        observe_tasks(soft, P)
         prob.q0 = q
         t0 = time.perf_counter()
         res = solve_problem(prob, method="dls", max_iter=FIRST_ITER if i == 0 else 30, pos_tol=1e-3)
@@ -134,36 +141,79 @@ def track(
 
 @dataclass(frozen=True)
 class Setting:
-    """One point of a method's grid: the soft task's weight and the prior's settings."""
+    """One point of a method's grid: the soft task's weights and the prior's settings.
 
-    method: str  # "plain", "pca" or "sgplvm"
+    ``method`` is ``"plain"``, ``"pca"``, ``"sgplvm"``, or a prior with a temporal part:
+    ``"pca+lds"`` (latent linear dynamics of order 2) or ``"pca+match"`` (matching of the
+    tracked points' recent window)."""
+
+    method: str
     weight: float
     variance_kept: float | None = None
     latent_dim: int | None = None
+    dynamics_weight: float = 0.0
+    process_noise: float = 0.0
+    match_weight: float = 0.0
+    match_k: int = 10
+    match_lags: tuple[int, ...] = ()
 
     @property
     def key(self) -> str:
+        base = self.method.split("+")[0]
         extra = {"pca": f" kept={self.variance_kept}", "sgplvm": f" d={self.latent_dim}"}
-        return f"w={self.weight}{extra.get(self.method, '')}"
+        out = f"w={self.weight}{extra.get(base, '')}"
+        if self.method.endswith("+lds"):
+            out += f" wd={self.dynamics_weight} noise={self.process_noise}"
+        if self.method.endswith("+match"):
+            out += f" wm={self.match_weight} k={self.match_k} lags={list(self.match_lags)}"
+        return out
 
-    def fit(self, robot: Robot, examples: list[np.ndarray]) -> StylePrior | None:
-        if self.method == "plain":
+    def fit(self, robot: Robot, examples: list[np.ndarray], every: int) -> StylePrior | None:
+        base = self.method.split("+")[0]
+        if base == "plain":
             return None
-        if self.method == "pca":
+        temporal: dict[str, Any] = {"frame_step": every}
+        if self.method.endswith("+lds"):
+            temporal |= {"dynamics_order": 2, "process_noise": self.process_noise}
+        if self.method.endswith("+match"):
+            temporal |= {
+                "match_frames": POINTS,
+                "match_k": self.match_k,
+                "match_lags": self.match_lags,
+            }
+        if base == "pca":
             return StylePrior.fit(
-                examples, robot=robot, method="pca", variance_kept=float(self.variance_kept or 0)
+                examples,
+                robot=robot,
+                method="pca",
+                variance_kept=float(self.variance_kept or 0),
+                **temporal,
             )
         return StylePrior.fit(
-            examples, robot=robot, method="sgplvm", latent_dim=int(self.latent_dim or 3)
+            examples, robot=robot, method="sgplvm", latent_dim=int(self.latent_dim or 3), **temporal
         )
 
     def tasks(self, robot: Robot, cal: Calibration, prior: StylePrior | None) -> list[Task]:
         if prior is None:
             return sparse_tasks(robot, cal, posture_weight=self.weight)
-        return [StyleTask(prior, weight=self.weight)]
+        return [
+            StyleTask(
+                prior,
+                weight=self.weight,
+                dynamics_weight=self.dynamics_weight,
+                match_weight=self.match_weight,
+            )
+        ]
 
-    def prior_key(self) -> tuple[str, float | None, int | None]:
-        return (self.method, self.variance_kept, self.latent_dim)
+    def prior_key(self) -> tuple[object, ...]:
+        return (
+            self.method,
+            self.variance_kept,
+            self.latent_dim,
+            self.process_noise,
+            self.match_k,
+            self.match_lags,
+        )
 
 
 GRIDS = {
@@ -172,6 +222,19 @@ GRIDS = {
         Setting("pca", w, variance_kept=v) for v in (0.9, 0.99, 0.999) for w in STYLE_WEIGHTS
     ),
     "sgplvm": tuple(Setting("sgplvm", w, latent_dim=d) for d in (2, 3, 5) for w in STYLE_WEIGHTS),
+    "pca+lds": tuple(
+        Setting("pca+lds", w, variance_kept=0.999, dynamics_weight=wd, process_noise=n)
+        for n in PROCESS_NOISES
+        for wd in DYNAMICS_WEIGHTS
+        for w in STYLE_WEIGHTS[:3]
+    ),
+    "pca+match": tuple(
+        Setting("pca+match", w, variance_kept=0.999, match_weight=wm, match_k=k, match_lags=lags)
+        for lags in MATCH_LAGS
+        for k in MATCH_KS
+        for wm in MATCH_WEIGHTS
+        for w in STYLE_WEIGHTS[1:3]
+    ),
 }
 
 
@@ -185,11 +248,11 @@ def evaluate(
     every: int,
 ) -> dict[str, dict[str, float]]:
     """Track ``Q`` with a prior learned from ``examples`` at every setting of ``grid``."""
-    priors: dict[tuple[str, float | None, int | None], StylePrior | None] = {}
+    priors: dict[tuple[object, ...], StylePrior | None] = {}
     out = {}
     for s in grid:
         if s.prior_key() not in priors:
-            priors[s.prior_key()] = s.fit(robot, examples)
+            priors[s.prior_key()] = s.fit(robot, examples, every)
         out[s.key] = track(robot, Q, cal, s.tasks(robot, cal, priors[s.prior_key()]), every=every)
     return out
 
@@ -208,8 +271,10 @@ def cross_validate(
     cuts = np.linspace(0, len(Q), CV_FOLDS + 1).astype(int)
     errors: dict[str, list[float]] = {s.key: [] for s in grid}
     for a, b in itertools.pairwise(cuts):
-        keep = np.r_[0:a, b : len(Q)]
-        runs = evaluate(robot, grid, [Q[keep], Qm[keep]], Q[a:b], cal, every=every)
+        # the parts before and after the held-out one as separate clips (no transition
+        # across the gap)
+        clips = [c for c in (Q[:a], Q[b:], Qm[:a], Qm[b:]) if len(c)]
+        runs = evaluate(robot, grid, clips, Q[a:b], cal, every=every)
         for k, r in runs.items():
             errors[k].append(r["body_error_mm"])
     return {k: float(np.mean(v)) for k, v in errors.items()}
@@ -228,7 +293,7 @@ def method_case(
     cv = cross_validate(robot, grid, Q, Qm, cal_train, every=every)
     chosen = next(s for s in grid if s.key == min(cv, key=lambda k: cv[k]))
     t0 = time.perf_counter()
-    prior = chosen.fit(robot, [Q, Qm])
+    prior = chosen.fit(robot, [Q, Qm], every)
     fit_s = time.perf_counter() - t0
     runs = evaluate(robot, grid, [Q, Qm], test[0], test[1], every=every)
     # the shared host's load comes and goes: the chosen setting's solve times, repeated

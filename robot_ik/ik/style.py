@@ -73,6 +73,7 @@ __all__ = [
     "bundled_prior",
     "bundled_priors",
     "load_prior",
+    "observe_tasks",
 ]
 
 
@@ -542,6 +543,143 @@ def _fit_dynamics(
     return _dynamics_model(mean, basis, coef[:-1].T, coef[-1], noise, step)
 
 
+# --------------------------------------------------------- tracked-point matching
+_MATCH_EXCLUDE = 30
+"""Example frames either side of an example (same clip) left out of its own neighbours
+when the matching's residual covariance is estimated."""
+
+
+def _point_features(history: Sequence[FloatArray], lags: Sequence[int]) -> FloatArray:
+    """Features of tracked points (F,): with the current points ``P = history[-1]``
+    (K, 3) [m], in a heading frame whose lateral axis is the horizontal part of
+    ``P[1] - P[2]`` (the hands), the points relative to ``P[0]`` (the head), ``P[0]``'s
+    height, and the points ``lag`` frames back relative to the current ``P[0]`` (the
+    oldest frame there is where the history is shorter)."""
+    P = history[-1]
+    lat = np.array([P[1, 0] - P[2, 0], P[1, 1] - P[2, 1], 0.0])
+    n = float(np.linalg.norm(lat))
+    lat = lat / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
+    R = np.array([[lat[1], -lat[0], 0.0], lat, [0.0, 0.0, 1.0]])  # rows: forward, lateral, up
+    out = [((P[1:] - P[0]) @ R.T).ravel(), P[0, 2:3]]
+    for g in lags:
+        out.append(((history[max(len(history) - 1 - g, 0)] - P[0]) @ R.T).ravel())
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class _PointMatch:
+    """Poses from a window of tracked points: the mean features of the ``k`` examples
+    whose point features (:func:`_point_features`, standardized) are nearest, as the
+    mean of a Gaussian ``y ~ N(ŷ, S)`` with the examples' residual covariance ``S`` (the
+    nearest-neighbour control of Chai & Hodgins 2005, "Performance animation from
+    low-dimensional control signals"). The residual is ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``."""
+
+    frames: tuple[str, ...]  # the tracked points' robot frames, head first, then the hands
+    lags: tuple[int, ...]  # [tracked frames]
+    step: int  # example frames per tracked frame
+    k: int
+    X: FloatArray  # (N, F) standardized point features of the examples
+    x_mean: FloatArray  # (F,)
+    x_scale: FloatArray  # (F,)
+    Y: FloatArray  # (N, D) the examples' pose features
+    noise: FloatArray  # (D, D) S
+    whiten: FloatArray = field(repr=False)  # (D, D) L⁻¹
+
+    @property
+    def dim(self) -> int:
+        return self.Y.shape[1]
+
+    @property
+    def depth(self) -> int:
+        """Tracked frames of point history the features look back on."""
+        return max(self.lags, default=0) + 1
+
+    def neighbours(
+        self, x: FloatArray, exclude: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.intp]:
+        """Indices of the ``k`` examples nearest the standardized features ``x``."""
+        d = ((self.X - x) ** 2).sum(axis=1)
+        if exclude is not None:
+            d[exclude] = np.inf
+        return np.asarray(np.argpartition(d, self.k)[: self.k], dtype=np.intp)
+
+    def predict(self, history: Sequence[FloatArray]) -> FloatArray:
+        """``ŷ`` (D,) from the tracked points of the last frames, newest last."""
+        x = (_point_features(history, self.lags) - self.x_mean) / self.x_scale
+        return np.asarray(self.Y[self.neighbours(x)].mean(axis=0))
+
+    def residual(self, y: FloatArray, pred: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return self.whiten @ (y - pred), self.whiten
+
+
+def _match_model(
+    frames: Sequence[str],
+    lags: Sequence[int],
+    step: int,
+    k: int,
+    X: FloatArray,
+    x_mean: FloatArray,
+    x_scale: FloatArray,
+    Y: FloatArray,
+    noise: FloatArray,
+) -> _PointMatch:
+    whiten = np.linalg.inv(np.linalg.cholesky(noise))
+    return _PointMatch(
+        tuple(frames),
+        tuple(int(g) for g in lags),
+        int(step),
+        int(k),
+        X,
+        x_mean,
+        x_scale,
+        Y,
+        noise,
+        whiten,
+    )
+
+
+def _fit_match(
+    robot: Robot,
+    clips: Sequence[FloatArray],
+    Ys: Sequence[FloatArray],
+    *,
+    frames: Sequence[str],
+    lags: Sequence[int],
+    step: int,
+    k: int,
+    floor: float,
+) -> _PointMatch:
+    """The matching model of the example clips (configurations and their features)."""
+    if len(frames) < 3:
+        raise InputError(
+            f"point matching needs the head and two hands (3 frames); got {list(frames)}"
+        )
+    if k < 1 or step < 1 or any(g < 1 for g in lags):
+        raise InputError(f"match_k, step and lags must be >= 1; got {k}, {step}, {list(lags)}")
+    X, clip_of = [], []
+    for c_i, c in enumerate(clips):
+        P = np.array([[robot.frame_pose(q, f)[0] for f in frames] for q in c])
+        for t in range(len(c)):
+            hist = [P[max(t - g * step, 0)] for g in range(max(lags, default=0), -1, -1)]
+            X.append(_point_features(hist, lags))
+            clip_of.append(c_i)
+    Xa, Y = np.array(X), np.concatenate(Ys)
+    if len(Xa) <= k:
+        raise InputError(f"point matching with match_k={k} needs more than {k} examples")
+    x_mean, x_scale = Xa.mean(axis=0), Xa.std(axis=0) + 1e-6
+    m = _match_model(
+        frames, lags, step, k, (Xa - x_mean) / x_scale, x_mean, x_scale, Y, np.eye(Y.shape[1])
+    )
+    idx, owner = np.arange(len(Y)), np.array(clip_of)
+    E = []
+    for i in range(0, len(Y), 5):
+        near = (owner == owner[i]) & (np.abs(idx - i) <= _MATCH_EXCLUDE)
+        E.append(Y[i] - Y[m.neighbours(m.X[i], exclude=near)].mean(axis=0))
+    Ea = np.array(E)
+    noise = Ea.T @ Ea / len(Ea) + floor * np.eye(Y.shape[1])
+    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise)
+
+
 # ----------------------------------------------------------------- the prior
 class StylePrior:
     """A pose prior learned from example poses of one robot (or human figure).
@@ -566,6 +704,7 @@ class StylePrior:
         model: _PCA | _GP,
         base_joint: str | None = None,
         dynamics: _Dynamics | None = None,
+        match: _PointMatch | None = None,
     ) -> None:
         self.method: PriorMethod = method
         self.robot_name = str(robot_name)
@@ -575,6 +714,7 @@ class StylePrior:
         self._model = model
         self.base_joint = base_joint
         self._dynamics = dynamics
+        self._match = match
         self._bound: tuple[Robot, _Features] | None = None
 
     # ---------------------------------------------------------------- fitting
@@ -595,8 +735,11 @@ class StylePrior:
         seed: int = 0,
         base: bool = True,
         dynamics_order: int = 0,
-        dynamics_step: int = 1,
+        frame_step: int = 1,
         process_noise: float = 0.0,
+        match_frames: Sequence[str] = (),
+        match_lags: Sequence[int] = (),
+        match_k: int = 10,
     ) -> StylePrior:
         """Learn a prior from example poses.
 
@@ -620,9 +763,17 @@ class StylePrior:
                 order ``p`` from the examples as trajectories (each array of a list is
                 one clip; see :meth:`predict`), which a :class:`StyleTask` uses to
                 condition each tracked frame on the previous ones.
-            dynamics_step: example frames between two tracked frames (the tracked
-                sequence's frame period over the examples').
+            frame_step: example frames between two tracked frames (the tracked
+                sequence's frame period over the examples'), for the dynamics and the
+                matching's lags.
             process_noise: variance added to the dynamics' process noise [rad²].
+            match_frames: with the robot frames of tracked points (head, then the two
+                hands), also learn the point matching (see :meth:`match_pose`) from the
+                examples as trajectories, which a :class:`StyleTask` given the points
+                (:meth:`StyleTask.observe`) uses as a pose prior conditioned on them.
+            match_lags: tracked frames back (``frame_step`` example frames each)
+                whose points the matching also compares.
+            match_k: examples averaged by the matching.
 
         Raises:
             InputError: bad examples, too few of them, an unknown method or joint.
@@ -660,8 +811,19 @@ class StylePrior:
                 Yc,
                 variance_kept=variance_kept,
                 order=dynamics_order,
-                step=dynamics_step,
+                step=frame_step,
                 process_noise=process_noise,
+            )
+        if match_frames:
+            prior._match = _fit_match(
+                robot,
+                clips,
+                Yc,
+                frames=match_frames,
+                lags=match_lags,
+                step=frame_step,
+                k=match_k,
+                floor=min_variance,
             )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
@@ -736,6 +898,38 @@ class StylePrior:
         hist = [dyn.latent(self.features(robot, q)) for q in previous]
         return np.asarray(dyn.mean + dyn.basis @ dyn.predict(hist))
 
+    @property
+    def match_frames(self) -> tuple[str, ...]:
+        """The robot frames of the tracked points the matching reads (empty: none)."""
+        return () if self._match is None else self._match.frames
+
+    def match_pose(self, points: Sequence[ArrayLike]) -> FloatArray:
+        """The matching's pose features ŷ (D,): the mean features of the examples
+        whose tracked points over the last frames look most like ``points``.
+
+        Args:
+            points: the tracked points of the last frames, oldest first, each (K, 3)
+                [m] in :attr:`match_frames` order, in the robot's world (z up).
+
+        Raises:
+            InputError: the prior has no matching, or points of another shape.
+        """
+        m = self._match
+        if m is None:
+            raise InputError(
+                "this prior has no point matching; fit one with "
+                "StylePrior.fit(..., match_frames=('head', 'l_hand', 'r_hand'))"
+            )
+        hist = [np.asarray(p, dtype=float) for p in points]
+        if not hist or any(p.shape != (len(m.frames), 3) for p in hist):
+            raise InputError(
+                f"points must be a non-empty list of ({len(m.frames)}, 3) arrays "
+                f"(frames {', '.join(m.frames)})"
+            )
+        if not all(np.isfinite(p).all() for p in hist):
+            raise InputError("tracked points contain NaN or inf; every value must be finite")
+        return m.predict(hist)
+
     def _dynamics_or_raise(self) -> _Dynamics:
         if self._dynamics is None:
             raise InputError(
@@ -809,6 +1003,18 @@ class StylePrior:
                 "dyn_noise": d.noise,
                 "dyn_step": np.array(d.step),
             }
+        if self._match is not None:
+            mt = self._match
+            arrays |= {
+                "match_frames": np.array(mt.frames),
+                "match_lags": np.array(mt.lags, dtype=int),
+                "match_step_k": np.array([mt.step, mt.k]),
+                "match_X": mt.X,
+                "match_x_mean": mt.x_mean,
+                "match_x_scale": mt.x_scale,
+                "match_Y": mt.Y,
+                "match_noise": mt.noise,
+            }
         with p.open("wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
         return p
@@ -851,6 +1057,20 @@ class StylePrior:
                 data["dyn_noise"],
                 int(data["dyn_step"]),
             )
+        match = None
+        if "match_X" in data:
+            step, k = (int(v) for v in data["match_step_k"])
+            match = _match_model(
+                [str(f) for f in data["match_frames"]],
+                [int(g) for g in data["match_lags"]],
+                step,
+                k,
+                data["match_X"],
+                data["match_x_mean"],
+                data["match_x_scale"],
+                data["match_Y"],
+                data["match_noise"],
+            )
         return cls(
             method,  # type: ignore[arg-type]
             robot_name=str(data["robot"]),
@@ -860,6 +1080,7 @@ class StylePrior:
             model=model,
             base_joint=str(data["base_joint"]) or None if "base_joint" in data else None,
             dynamics=dynamics,
+            match=match,
         )
 
     def __repr__(self) -> str:
@@ -941,26 +1162,41 @@ class StyleTask(WriterTask):
     ``w_d²`` times ``-ln p(z_t | h_t)``. Until ``p`` frames have been advanced those rows
     are zero.
 
+    With a prior that has point matching (``StylePrior.fit(..., match_frames=...)``),
+    the loop calls :meth:`observe` with each frame's tracked points before its solve;
+    the task then adds the rows ``w_m L⁻¹ (y(q) - ŷ)`` of the matching's Gaussian
+    (:meth:`StylePrior.match_pose`), zero until the first observation.
+
     Args:
         prior: a fitted :class:`StylePrior`.
         weight: row weight (≥ 0). Its residual is in standard deviations of the examples,
             so against position tasks in metres 0.001-0.01 lets the points win; as the
             second level of ``nullspace`` about 0.01 keeps the damped solve well scaled.
         dynamics_weight: weight ``w_d`` (≥ 0) of the dynamics' rows relative to the
-            static prior's (0: the static prior only).
+            static prior's (0: no dynamics rows).
+        match_weight: weight ``w_m`` (≥ 0) of the matching's rows relative to the
+            static prior's (0: no matching rows).
     """
 
     def __init__(
-        self, prior: StylePrior, *, weight: float = 1.0, dynamics_weight: float = 1.0
+        self,
+        prior: StylePrior,
+        *,
+        weight: float = 1.0,
+        dynamics_weight: float = 1.0,
+        match_weight: float = 1.0,
     ) -> None:
         if not isinstance(prior, StylePrior):
             raise InputError(f"a StyleTask needs a StylePrior, got {type(prior).__name__}")
         self.prior = prior
         self.weight = check_weight(weight)
         self.dynamics_weight = check_weight(dynamics_weight, "dynamics_weight")
+        self.match_weight = check_weight(match_weight, "match_weight")
         self._latent = _LatentState()  # the last inner minimizer (SGPLVM warm start)
         self._history: list[FloatArray] = []  # latents of the last frames, newest last
         self._pred: FloatArray | None = None  # the dynamics' prediction from _history
+        self._points: list[FloatArray] = []  # tracked points of the last frames
+        self._match_pred: FloatArray | None = None  # the matching's ŷ from _points
 
     @property
     def _dyn(self) -> _Dynamics | None:
@@ -968,9 +1204,28 @@ class StyleTask(WriterTask):
         return d if d is not None and self.dynamics_weight > 0 else None
 
     @property
+    def _mat(self) -> _PointMatch | None:
+        m = self.prior._match
+        return m if m is not None and self.match_weight > 0 else None
+
+    @property
     def dim(self) -> int:
-        d = self._dyn
-        return self.prior.residual_dim + (0 if d is None else d.dim)
+        d, m = self._dyn, self._mat
+        return self.prior.residual_dim + (0 if d is None else d.dim) + (0 if m is None else m.dim)
+
+    def observe(self, points: ArrayLike) -> None:
+        """The tracked points (K, 3) [m] of the frame about to be solved, in the order of
+        :attr:`StylePrior.match_frames` (no effect without point matching).
+
+        Raises:
+            InputError: points of another shape, or not finite.
+        """
+        m = self._mat
+        if m is None:
+            return
+        hist = [*self._points, np.asarray(points, dtype=float)][-m.depth :]
+        self._match_pred = self.prior.match_pose(hist)
+        self._points = hist
 
     def advance(self, robot: Robot, q: ArrayLike) -> None:
         """Take ``q`` (nq,) as the pose of the frame just tracked: the next solves'
@@ -984,6 +1239,7 @@ class StyleTask(WriterTask):
     def reset(self) -> None:
         """Forget the tracked frames (a new sequence starts) and the latent warm start."""
         self._history, self._pred = [], None
+        self._points, self._match_pred = [], None
         self._latent = _LatentState()
 
     def bind(self, robot: Robot) -> None:
@@ -1007,18 +1263,34 @@ class StyleTask(WriterTask):
             Jy = feats.jac(y, data.qpos, nv)
             e[:n] = w * r
             J[:n] = (w * Ry) @ Jy
-            dyn, pred = self._dyn, self._pred
-            if dyn is not None:
+            a = n
+            extra: tuple[tuple[_Dynamics | _PointMatch | None, FloatArray | None, float], ...]
+            extra = (
+                (self._dyn, self._pred, self.dynamics_weight),
+                (self._mat, self._match_pred, self.match_weight),
+            )
+            for part, pred, wx in extra:
+                if part is None:
+                    continue
+                b = a + part.dim
                 if pred is None:
-                    e[n:], J[n:] = 0.0, 0.0
+                    e[a:b], J[a:b] = 0.0, 0.0
                 else:
-                    rd, Rd = dyn.residual(y, pred)
-                    wd = w * self.dynamics_weight
-                    e[n:] = wd * rd
-                    J[n:] = (wd * Rd) @ Jy
+                    rx, Rx = part.residual(y, pred)
+                    e[a:b] = (w * wx) * rx
+                    J[a:b] = (w * wx * Rx) @ Jy
+                a = b
             return 0.0, 0.0
 
         return write
+
+
+def observe_tasks(tasks: Sequence[Task], points: ArrayLike) -> None:
+    """Call :meth:`StyleTask.observe` of every style task among ``tasks`` with the
+    tracked points (K, 3) [m] of the frame about to be solved."""
+    for t in tasks:
+        if isinstance(t, StyleTask):
+            t.observe(points)
 
 
 def advance_tasks(tasks: Sequence[Task], robot: Robot, q: ArrayLike) -> None:
