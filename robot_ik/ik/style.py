@@ -783,24 +783,7 @@ class StylePrior:
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
         clips = _clips(examples, robot)
-        Q = _examples(clips, robot)
-        chosen = _prior_joints(robot, joints)
-        ref = robot.q_neutral
-        for jt in chosen:
-            s = slice(jt.qpos_adr, jt.qpos_adr + jt.nq)
-            ref[s] = _mean_quaternion(Q[:, s]) if jt.type == "ball" else Q[:, s].mean(axis=0)
-        reference = np.concatenate([ref[jt.qpos_adr : jt.qpos_adr + jt.nq] for jt in chosen])
-        prior = cls(
-            method,
-            robot_name=robot.name,
-            joint_names=[jt.name for jt in chosen],
-            joint_types=[jt.type for jt in chosen],
-            reference=reference,
-            model=_PCA(np.zeros(0), np.zeros((0, 0)), np.zeros(0), 0),
-            base_joint=next((jt.name for jt in robot.joints if jt.type == "free"), None)
-            if base
-            else None,
-        )
+        prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
         feats = prior._features(robot)
         buf = np.zeros(robot.nv)
         D = feats.nb + len(feats.dofs)
@@ -832,6 +815,35 @@ class StylePrior:
                 Y, latent_dim=latent_dim, active=active, max_iter=max_iter, seed=seed
             )
         return prior
+
+    @classmethod
+    def _unfitted(
+        cls,
+        method: PriorMethod,
+        robot: Robot,
+        Q: FloatArray,
+        joints: Sequence[str] | None,
+        *,
+        base: bool,
+    ) -> StylePrior:
+        """A prior over ``joints`` with the examples' mean as its reference, no model yet."""
+        chosen = _prior_joints(robot, joints)
+        ref = robot.q_neutral
+        for jt in chosen:
+            s = slice(jt.qpos_adr, jt.qpos_adr + jt.nq)
+            ref[s] = _mean_quaternion(Q[:, s]) if jt.type == "ball" else Q[:, s].mean(axis=0)
+        reference = np.concatenate([ref[jt.qpos_adr : jt.qpos_adr + jt.nq] for jt in chosen])
+        return cls(
+            method,
+            robot_name=robot.name,
+            joint_names=[jt.name for jt in chosen],
+            joint_types=[jt.type for jt in chosen],
+            reference=reference,
+            model=_PCA(np.zeros(0), np.zeros((0, 0)), np.zeros(0), 0),
+            base_joint=next((jt.name for jt in robot.joints if jt.type == "free"), None)
+            if base
+            else None,
+        )
 
     # ------------------------------------------------------------ scoring
     @property
