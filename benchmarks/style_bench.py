@@ -127,7 +127,11 @@ def track(
         reach.append(res.position_error)
     by_body = np.mean(body, axis=0)
     names = [robot.model.body(b).name for b in range(1, robot.model.nbody)]
+    by_frame = np.mean(body, axis=1)
     return {
+        "by_body_mm": {n: round(1e3 * float(e), 1) for n, e in zip(names, by_body, strict=True)},
+        # the mean error of each tenth of the tracked frames, in order
+        "by_tenth_mm": [round(1e3 * float(p.mean()), 1) for p in np.array_split(by_frame, 10)],
         "frames": len(body),
         "body_error_mm": 1e3 * float(by_body.mean()),
         "feet_error_mm": 1e3
@@ -332,6 +336,54 @@ def likelihood_shift(
     }
 
 
+def hindsight(
+    robot: Robot,
+    examples: list[np.ndarray],
+    Qte: np.ndarray,
+    cal: Calibration,
+    chosen: Setting,
+    *,
+    every: int,
+) -> dict[str, float]:
+    """Is the error the prior's or the solve's? On every 5th tracked frame: the body error
+    of the best example pose (with the test frame's true base, so only the joints
+    count), and how often the true pose scores better than the tracked one in the
+    tracking's own objective (point tasks + the chosen setting's style task, evaluated
+    at the truth and at the solution; the truth scoring better would mean a local
+    minimum of the solve)."""
+    prior = chosen.fit(robot, examples, every)
+    soft = chosen.tasks(robot, cal, prior)
+    points = [PositionTask(f, np.zeros(3)) for f in POINTS]
+    prob = build_problem(robot, [*points, *soft], q0=cal.q_ref)
+    pool = np.concatenate(examples)[::3]
+    best, truth_better, frames = [], 0, 0
+    q = cal.q_ref.copy()
+    q[:3] = Qte[0, :3]
+    for n, i in enumerate(range(0, len(Qte), every)):
+        P = np.array([robot.frame_pose(Qte[i], f)[0] for f in POINTS])
+        for t, p in zip(points, P, strict=True):
+            t.set_target(p)
+        observe_tasks(soft, P)
+        prob.q0 = q
+        q = np.array(solve_problem(prob, method="dls", max_iter=200 if i == 0 else 30).q)
+        if n % 5 == 0:
+            cost = [sum(t.cost(robot, x) for t in [*points, *soft]) for x in (q, Qte[i])]
+            truth_better += int(cost[1] < cost[0])
+            frames += 1
+            X = body_positions(robot, Qte[i])
+            cand = pool.copy()
+            cand[:, :7] = Qte[i, :7]
+            best.append(
+                min(np.linalg.norm(body_positions(robot, c) - X, axis=1).mean() for c in cand)
+            )
+        advance_tasks(soft, robot, q)
+    return {
+        "best_example_error_mm": 1e3 * float(np.mean(best)),
+        "frames_truth_scores_better": truth_better,
+        "frames_checked": frames,
+    }
+
+
 def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, Any]:
     robot = Robot.load("op3")
     train = read_bvh(DATA / train_clip)
@@ -342,6 +394,9 @@ def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -
     for name, grid in GRIDS.items():
         out[name] = method_case(robot, grid, (Q, Qm, cal_train), (Qte, cal), every=every)
     out["likelihood_shift"] = likelihood_shift(robot, Q, Qm, Qte)
+    for name in ("pca", "pca+match"):
+        chosen = next(s for s in GRIDS[name] if s.key == out[name]["setting"])
+        out[f"{name}_hindsight"] = hindsight(robot, [Q, Qm], Qte, cal, chosen, every=every)
     # against plain IK at its cross-validated weight, and at its best weight in hindsight
     plain_best = min(out["plain"]["test_error_mm_by_setting"].values())
     for name in sorted(GRIDS.keys() - {"plain"}):
