@@ -1,0 +1,200 @@
+"""The temporal parts of a style prior: the latent linear dynamics and the matching of
+tracked points, their rows in a StyleTask, their files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_ik_style import CHAIN, FIGURE
+
+from robot_ik import Robot
+from robot_ik.errors import InputError
+from robot_ik.ik import StylePrior, StyleTask
+from robot_ik.ik.style import advance_tasks, observe_tasks
+
+MATCH_FRAMES = ("root", "hand", "lower")  # the figure's "head" and two "hands"
+
+
+def _linear_system(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random stable ``A`` (4, 4) (spectral radius 0.97) and offset ``b`` (4,) [rad]."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(4, 4))
+    A *= 0.97 / max(abs(np.linalg.eigvals(A)))
+    return A, 0.05 * rng.normal(size=4)
+
+
+def _chain_clips(robot: Robot, A: np.ndarray, b: np.ndarray, seed: int) -> list[np.ndarray]:
+    """Noise-free trajectories ``q_t = A q_{t-1} + b`` of the chain from random starts."""
+    rng = np.random.default_rng(seed)
+    clips = []
+    for _ in range(4):
+        q = rng.uniform(-1.0, 1.0, 4)
+        traj = []
+        for _ in range(40):
+            traj.append(q)
+            q = A @ q + b
+        clips.append(np.array(traj))
+    return clips
+
+
+def _figure_walk(robot: Robot, n: int, seed: int = 0) -> np.ndarray:
+    """A smooth trajectory of the figure: the phase of :func:`_figure_examples` in time."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for t in range(n):
+        s = np.sin(0.15 * t)
+        dq = np.zeros(robot.nv)
+        dq[:3] = [0.01 * t, 0.0, 0.9 + 0.05 * s]
+        dq[3:6] = [0.1 * s, 0.05, 0.0]
+        dq[6:9] = [0.4 * s, 0.6 * np.cos(0.15 * t) + 0.2, -0.3 * s]
+        dq[9] = 0.8 + 0.5 * s
+        dq += 0.01 * rng.normal(size=robot.nv)
+        out.append(robot.integrate(robot.q_neutral, dq))
+    return np.array(out)
+
+
+def _temporal_prior(robot: Robot) -> StylePrior:
+    walk = _figure_walk(robot, 120)
+    return StylePrior.fit(
+        [walk[:60], walk[60:]],
+        robot=robot,
+        method="pca",
+        dynamics_order=2,
+        frame_step=2,
+        process_noise=1e-4,
+        match_frames=MATCH_FRAMES,
+        match_lags=(1, 3),
+        match_k=3,
+    )
+
+
+def _points(robot: Robot, q: np.ndarray) -> np.ndarray:
+    return np.array([robot.frame_pose(q, f)[0] for f in MATCH_FRAMES])
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_dynamics_recover_a_known_linear_system(seed: int) -> None:
+    """Noise-free trajectories of ``q_t = A q_{t-1} + b``: the fitted order-1 dynamics
+    predict every next pose exactly, and order 2 at a stride of 2 frames, from the frames
+    4 and 2 before, the frame two ahead of a clip's frame."""
+    robot = Robot.from_xml_string(CHAIN)
+    A, b = _linear_system(seed)
+    clips = _chain_clips(robot, A, b, seed)
+    one = StylePrior.fit(clips, robot=robot, dynamics_order=1, variance_kept=1.0)
+    two = StylePrior.fit(clips, robot=robot, dynamics_order=2, frame_step=2, variance_kept=1.0)
+    ref = one.reference
+    q = clips[0][5]
+    assert np.allclose(one.predict(robot, [q]) + ref, A @ q + b, atol=1e-6)
+    c = clips[1]
+    assert np.allclose(two.predict(robot, [c[3], c[5]]) + ref, c[7], atol=1e-6)
+    assert np.allclose(c[7], A @ (A @ c[5] + b) + b)
+
+
+def test_style_task_with_dynamics_and_matching_jacobian_matches_finite_differences() -> None:
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _temporal_prior(robot)
+    task = StyleTask(prior, weight=0.3, dynamics_weight=0.7, match_weight=2.0)
+    walk = _figure_walk(robot, 10, seed=3)
+    for q in walk[:3]:
+        task.observe(_points(robot, q))
+        task.advance(robot, q)
+    task.observe(_points(robot, walk[3]))
+    n = prior.residual_dim
+    assert task.dim == n + prior._dynamics.dim + prior.num_features  # type: ignore[union-attr]
+    q = robot.integrate(walk[3], np.random.default_rng(4).normal(size=robot.nv) * 0.05)
+    e, J = task.compute_error(robot, q), task.compute_jacobian(robot, q)
+    assert np.abs(e[n:]).max() > 0.01  # the temporal rows are live
+    h = 1e-6
+    for i in range(robot.nv):
+        d = np.zeros(robot.nv)
+        d[i] = h
+        col = (
+            task.compute_error(robot, robot.integrate(q, d))
+            - task.compute_error(robot, robot.integrate(q, -d))
+        ) / (2 * h)
+        assert np.abs(col - J[:, i]).max() < 1e-5 * max(1.0, np.abs(J).max())
+
+
+def test_temporal_rows_are_zero_until_the_history_is_there_and_after_reset() -> None:
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _temporal_prior(robot)
+    task = StyleTask(prior, weight=1.0)
+    static = StyleTask(prior, weight=1.0, dynamics_weight=0.0, match_weight=0.0)
+    n = prior.residual_dim
+    q = _figure_walk(robot, 3)[2]
+    assert static.dim == n
+    assert np.abs(task.compute_error(robot, q)[n:]).max() == 0.0
+    advance_tasks([task], robot, q)  # one frame: an order-2 model still waits
+    observe_tasks([task], _points(robot, q))
+    e = task.compute_error(robot, q)
+    dyn = prior._dynamics.dim  # type: ignore[union-attr]
+    assert np.abs(e[n : n + dyn]).max() == 0.0 and np.abs(e[n + dyn :]).max() > 0.0
+    advance_tasks([task], robot, q)
+    assert np.abs(task.compute_error(robot, q)[n : n + dyn]).max() > 0.0
+    task.reset()
+    assert np.abs(task.compute_error(robot, q)[n:]).max() == 0.0
+    assert np.array_equal(static.compute_error(robot, q), task.compute_error(robot, q)[:n])
+
+
+@settings(max_examples=20, deadline=None)
+@given(t=st.integers(0, 59))
+def test_matching_with_one_neighbour_returns_the_examples_own_pose(t: int) -> None:
+    """The tracked points of an example frame and its history (with k = 1) match that
+    example itself: ŷ is its features."""
+    robot = Robot.from_xml_string(FIGURE)
+    walk = _figure_walk(robot, 60)
+    prior = StylePrior.fit(
+        walk, robot=robot, match_frames=MATCH_FRAMES, match_lags=(1, 3), match_k=1
+    )
+    hist = [_points(robot, walk[max(t - g, 0)]) for g in (3, 2, 1, 0)]
+    assert np.allclose(prior.match_pose(hist), prior.features(robot, walk[t]))
+
+
+def test_temporal_prior_save_load_round_trip(tmp_path: Path) -> None:
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _temporal_prior(robot)
+    back = StylePrior.load(prior.save(tmp_path / "t.npz"))
+    assert (back.dynamics_order, back.dynamics_step) == (2, 2)
+    assert back.match_frames == MATCH_FRAMES
+    walk = _figure_walk(robot, 6, seed=9)
+    hist = [_points(robot, q) for q in walk]
+    assert np.array_equal(back.predict(robot, walk[:2]), prior.predict(robot, walk[:2]))
+    assert np.array_equal(back.match_pose(hist), prior.match_pose(hist))
+    a, b = StyleTask(prior), StyleTask(back)
+    for task in (a, b):
+        for q in walk[:4]:
+            task.observe(_points(robot, q))
+            task.advance(robot, q)
+    assert np.allclose(a.compute_error(robot, walk[5]), b.compute_error(robot, walk[5]))
+    static = StylePrior.load(StylePrior.fit(walk, robot=robot).save(tmp_path / "s.npz"))
+    assert static.dynamics_order == 0 and static.match_frames == ()
+
+
+def test_bad_temporal_input_is_refused() -> None:
+    robot = Robot.from_xml_string(FIGURE)
+    walk = _figure_walk(robot, 30)
+    with pytest.raises(InputError, match="need more than"):
+        StylePrior.fit(walk[:8], robot=robot, dynamics_order=2, frame_step=2)
+    with pytest.raises(InputError, match="order and step must be >= 1"):
+        StylePrior.fit(walk, robot=robot, dynamics_order=1, frame_step=0)
+    with pytest.raises(InputError, match="head and two hands"):
+        StylePrior.fit(walk, robot=robot, match_frames=("root", "hand"))
+    static = StylePrior.fit(walk, robot=robot)
+    with pytest.raises(InputError, match="no dynamics"):
+        static.predict(robot, walk[:2])
+    with pytest.raises(InputError, match="no point matching"):
+        static.match_pose([np.zeros((3, 3))])
+    prior = _temporal_prior(robot)
+    with pytest.raises(InputError, match="need 2 previous frames"):
+        prior.predict(robot, walk[:1])
+    with pytest.raises(InputError, match=r"\(3, 3\) arrays"):
+        StyleTask(prior).observe(np.zeros((2, 3)))
+    with pytest.raises(InputError, match="NaN or inf"):
+        StyleTask(prior).observe(np.full((3, 3), np.nan))
+    with pytest.raises(InputError, match="match_weight must be"):
+        StyleTask(prior, match_weight=-1.0)
