@@ -198,3 +198,48 @@ def test_bad_temporal_input_is_refused() -> None:
         StyleTask(prior).observe(np.full((3, 3), np.nan))
     with pytest.raises(InputError, match="match_weight must be"):
         StyleTask(prior, match_weight=-1.0)
+
+
+def test_retargeter_sparse_path_feeds_the_matching_and_it_pays(mocap_dir: Path) -> None:
+    """The retargeter's sparse path (head and hands only) with a prior of CMU 131_01 and
+    its mirror image onto op3: with the prior's point matching (which needs each frame's
+    points from the retargeter) the body of the walk 02_01 is nearer its full retarget
+    than with the same prior's static part alone (29.1 against 42.7 mm measured)."""
+    from robot_ik.mocap import read_bvh
+    from robot_ik.mocap.augment import mirror_motion
+    from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate
+    from robot_ik.retarget.sparse import sparse_tasks
+
+    robot = Robot.load("op3")
+    mapping = bundled_mapping("op3")
+
+    def full(clip: str, mirror: bool = False) -> tuple[np.ndarray, HumanMotion, object]:
+        motion = read_bvh(mocap_dir / clip)
+        human = HumanMotion.from_motion(mirror_motion(motion) if mirror else motion)
+        cal = calibrate(robot, mapping, human)
+        return Retargeter(robot, mapping, cal).retarget(human).configurations(robot), human, cal
+
+    train = [full("cmu_131_01_walk_3dsmax.bvh", mirror=m)[0] for m in (False, True)]
+    Q, human, cal = full("cmu_02_01_walk.bvh")
+    prior = StylePrior.fit(
+        train,
+        robot=robot,
+        variance_kept=0.999,
+        match_frames=("head", "l_hand", "r_hand"),
+        match_lags=(4, 8, 16),
+    )
+    errors = {}
+    for name, wm in (("static", 0.0), ("matching", 3.0)):
+        tasks = sparse_tasks(robot, cal, prior=prior, style_weight=0.0003, match_weight=wm)  # type: ignore[arg-type]
+        rt = Retargeter(
+            robot, mapping, cal, keypoints=("head", "l_hand", "r_hand"), extra_tasks=tasks
+        )  # type: ignore[arg-type]
+        S = rt.retarget(human).configurations(robot)
+        body = []
+        for q, truth in zip(S[40::3], Q[40::3], strict=True):
+            robot.forward(q)
+            pos = np.array(robot.data.xpos[1:])
+            robot.forward(truth)
+            body.append(np.linalg.norm(pos - robot.data.xpos[1:], axis=1).mean())
+        errors[name] = float(np.mean(body))
+    assert errors["matching"] < 0.8 * errors["static"], errors

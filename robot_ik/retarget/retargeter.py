@@ -71,6 +71,7 @@ from robot_ik.retarget.direction_task import DirectionTask
 from robot_ik.retarget.human import HumanMotion
 from robot_ik.retarget.mapping import RetargetMap
 from robot_ik.retarget.quality import SoleGeometry, limb_segments
+from robot_ik.retarget.sparse import TemporalInputs
 from robot_ik.retarget.targets import build_targets
 from robot_ik.retarget.trajectory import Flag, Trajectory
 from robot_ik.robot import Robot
@@ -351,6 +352,8 @@ class Retargeter:
         )
         self._setup_legs()
         self._build_problem(extra_tasks, collisions)
+        # a style prior's temporal parts see each frame's targets and pose (sparse.py)
+        self._temporal = TemporalInputs.of(extra_tasks, [kp.frame for kp in mapping.keypoints])
         self._balance = None
         if balance is not None:  # balance-aware retargeting (robot_ik.retarget.balance)
             from robot_ik.retarget.balance import BalanceHook
@@ -706,6 +709,7 @@ class Retargeter:
         self.last_error = 0.0
         if self._balance is not None:
             self._balance.reset()
+        self._temporal.reset()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -844,6 +848,7 @@ class Retargeter:
         the frame's flags."""
         if U is not None and self.direction_task is not None:
             self.direction_task.set_target(U)
+        self._temporal.before(P)
         quat = np.empty(4)
         for k, pt in self._pose_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
@@ -913,6 +918,7 @@ class Retargeter:
         ).any():
             flags |= int(Flag.CLIPPED)
         self._q = q
+        self._temporal.after(robot, q)
         return q, flags
 
     def _collision_columns(self, dt: float) -> FloatArray:

@@ -9,11 +9,21 @@ keypoint frame (``head``), or a plural that picks every keypoint frame ending in
   :class:`~robot_ik.ik.StyleTask`, the most likely pose that meets the points;
 * without one: plain IK with a posture task toward the calibration's rest pose on every
   hinge and on the base's orientation (kept upright).
+
+A prior with temporal parts (latent dynamics, matching of the tracked points' recent
+window; :class:`~robot_ik.ik.StylePrior`) needs each frame's tracked points before its
+solve and the solved pose after it: a tracking loop holds a :class:`TemporalInputs` of
+its tasks and calls :meth:`~TemporalInputs.before` and :meth:`~TemporalInputs.after`
+(only past frames reach a solve, as in teleop).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError
 from robot_ik.ik import PostureTask, StylePrior, StyleTask, Task
@@ -21,13 +31,23 @@ from robot_ik.retarget.calibrate import Calibration
 from robot_ik.retarget.mapping import RetargetMap
 from robot_ik.robot import Robot
 
-__all__ = ["POSTURE_WEIGHT", "STYLE_WEIGHT", "sparse_frames", "sparse_tasks"]
+__all__ = [
+    "MATCH_WEIGHT",
+    "POSTURE_WEIGHT",
+    "STYLE_WEIGHT",
+    "TemporalInputs",
+    "sparse_frames",
+    "sparse_tasks",
+]
 
 STYLE_WEIGHT = 0.001
 """Default weight of the style task against the point tasks (their errors in metres).
 ``benchmarks/style_bench.py`` chooses each method's settings by cross-validation on the
 training clip only (op3, two CMU walks): for the PCA prior it chose 0.001 with 131_01 as
 the training clip and 0.003 with 02_01."""
+MATCH_WEIGHT = 3.0
+"""Default weight of a prior's point matching relative to the style weight (the weight
+the bench's cross-validation chose; see ``benchmarks/style_bench.py``)."""
 POSTURE_WEIGHT = 0.001
 """Default weight of the rest-pose posture of plain sparse IK: the weight the same
 cross-validation chose with 02_01 as the training clip (with 131_01 it chose 0.03, a
@@ -64,6 +84,7 @@ def sparse_tasks(
     *,
     prior: StylePrior | None = None,
     style_weight: float = STYLE_WEIGHT,
+    match_weight: float = MATCH_WEIGHT,
     posture_weight: float = POSTURE_WEIGHT,
 ) -> list[Task]:
     """The tasks for the untracked body (see the module docstring).
@@ -76,7 +97,7 @@ def sparse_tasks(
             raise InputError(
                 f"the prior was learned on robot {prior.robot_name!r}; this is {robot.name!r}"
             )
-        return [StyleTask(prior, weight=style_weight)]
+        return [StyleTask(prior, weight=style_weight, match_weight=match_weight)]
     gains = np.zeros(robot.nv)
     for jt in robot.joints:
         if jt.type == "free":
@@ -84,3 +105,53 @@ def sparse_tasks(
         else:
             gains[jt.dof_adr : jt.dof_adr + jt.nv] = 1.0
     return [PostureTask(calibration.q_ref, gains=gains, weight=posture_weight)]
+
+
+@dataclass(frozen=True)
+class TemporalInputs:
+    """The style tasks of a tracking loop and, for each, the columns of the loop's
+    targets that hold its prior's matched points (see the module docstring)."""
+
+    tasks: tuple[StyleTask, ...]
+    columns: tuple[NDArray[np.intp] | None, ...]
+
+    @classmethod
+    def of(cls, tasks: Sequence[Task], frames: Sequence[str]) -> TemporalInputs:
+        """The style tasks among ``tasks``; ``frames``: the robot frame of each target
+        column of the loop.
+
+        Raises:
+            InputError: a prior matches points of a frame the loop does not track.
+        """
+        style = tuple(t for t in tasks if isinstance(t, StyleTask))
+        cols: list[NDArray[np.intp] | None] = []
+        for t in style:
+            want = t.prior.match_frames
+            missing = [f for f in want if f not in frames]
+            if missing:
+                raise InputError(
+                    f"the prior matches points of frames {', '.join(want)}; the tracked "
+                    f"points are {', '.join(frames)} (missing {', '.join(missing)})"
+                )
+            cols.append(
+                np.array([list(frames).index(f) for f in want], dtype=np.intp) if want else None
+            )
+        return cls(style, tuple(cols))
+
+    def before(self, targets: ArrayLike) -> None:
+        """The frame's target positions (N, 3) [m] (one row per target column), before
+        its solve."""
+        P = np.asarray(targets, dtype=float)
+        for t, c in zip(self.tasks, self.columns, strict=True):
+            if c is not None:
+                t.observe(P[c])
+
+    def after(self, robot: Robot, q: ArrayLike) -> None:
+        """The frame's final pose ``q`` (nq,), after its solve."""
+        for t in self.tasks:
+            t.advance(robot, q)
+
+    def reset(self) -> None:
+        """A new sequence starts: the tasks forget the frames tracked so far."""
+        for t in self.tasks:
+            t.reset()

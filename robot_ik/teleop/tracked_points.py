@@ -50,7 +50,7 @@ from robot_ik.ik.collision import (
     pairs_between,
 )
 from robot_ik.retarget.calibrate import headings, up_axis_matrix, yaw_matrix
-from robot_ik.retarget.sparse import POSTURE_WEIGHT, sparse_tasks
+from robot_ik.retarget.sparse import POSTURE_WEIGHT, TemporalInputs, sparse_tasks
 from robot_ik.robot import Robot
 from robot_ik.rotations import matrix_to_quat, quat_to_matrix
 from robot_ik.stream.frame import loose_name
@@ -290,6 +290,8 @@ class TrackedPointsTargeter:
         body: list[Task] = sparse_tasks(
             self.robot, rest, prior=self.prior, posture_weight=self.posture_weight
         )
+        # a style prior's temporal parts see each frame's targets and pose (sparse.py)
+        self._temporal = TemporalInputs.of(body, [kp.frame for kp in self.keypoints])
         if self.collision_task is not None:
             body.append(self.collision_task)
         self._problem = build_problem(self.robot, [*tasks, *body], q0=self.q_ref)
@@ -337,6 +339,7 @@ class TrackedPointsTargeter:
             self.robot.forward(q0)
             self.collision_task.select(self.robot, reach=0.05 if first else 0.03)
         self._problem.q0 = q0
+        self._temporal.before(P)
         res = solve_problem(
             self._problem,
             method=self.mapping.method,
@@ -344,6 +347,7 @@ class TrackedPointsTargeter:
             max_iter=100 if first else self.mapping.max_iter,
         )
         self._q = np.array(res.q)
+        self._temporal.after(self.robot, self._q)
         self.last_error = float(res.position_error)
         return self._q.copy(), self.last_error
 
