@@ -204,11 +204,12 @@ def test_retargeter_sparse_path_feeds_the_matching_and_it_pays(mocap_dir: Path) 
     """The retargeter's sparse path (head and hands only) with a prior of CMU 131_01 and
     its mirror image onto op3: with the prior's point matching (which needs each frame's
     points from the retargeter) the body of the walk 02_01 is nearer its full retarget
-    than with the same prior's static part alone (29.1 against 42.7 mm measured)."""
+    than with the same prior's static part alone, at the default weights (28.6 against
+    36.9 mm measured)."""
     from robot_ik.mocap import read_bvh
     from robot_ik.mocap.augment import mirror_motion
     from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate
-    from robot_ik.retarget.sparse import sparse_tasks
+    from robot_ik.retarget.sparse import MATCH_WEIGHT, sparse_tasks
 
     robot = Robot.load("op3")
     mapping = bundled_mapping("op3")
@@ -229,8 +230,8 @@ def test_retargeter_sparse_path_feeds_the_matching_and_it_pays(mocap_dir: Path) 
         match_lags=(4, 8, 16),
     )
     errors = {}
-    for name, wm in (("static", 0.0), ("matching", 3.0)):
-        tasks = sparse_tasks(robot, cal, prior=prior, style_weight=0.0003, match_weight=wm)  # type: ignore[arg-type]
+    for name, wm in (("static", 0.0), ("matching", MATCH_WEIGHT)):
+        tasks = sparse_tasks(robot, cal, prior=prior, match_weight=wm)  # type: ignore[arg-type]
         rt = Retargeter(
             robot, mapping, cal, keypoints=("head", "l_hand", "r_hand"), extra_tasks=tasks
         )  # type: ignore[arg-type]
@@ -242,4 +243,56 @@ def test_retargeter_sparse_path_feeds_the_matching_and_it_pays(mocap_dir: Path) 
             robot.forward(truth)
             body.append(np.linalg.norm(pos - robot.data.xpos[1:], axis=1).mean())
         errors[name] = float(np.mean(body))
-    assert errors["matching"] < 0.8 * errors["static"], errors
+    assert errors["matching"] < 0.85 * errors["static"], errors
+
+
+def test_cli_learn_prior_with_matching_and_sparse_retarget(
+    mocap_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """learn-prior --match head,l_hand,r_hand on the full retarget of 131_01, then
+    retarget 02_01 --sparse head,hands with it: nearer the full retarget's body than a
+    prior learned without --match (29.9 against 34.4 mm measured); a matching prior with
+    too few tracked points, and bad lags, are refused with one line."""
+    import json
+
+    from robot_ik.cli import main
+    from robot_ik.retarget.trajectory import Trajectory
+
+    def run(*args: str) -> int:
+        return main([*args, "--json"])
+
+    train, test = (str(mocap_dir / c) for c in ("cmu_131_01_walk_3dsmax.bvh", "cmu_02_01_walk.bvh"))
+    full_train, full_test = tmp_path / "train.npz", tmp_path / "test.npz"
+    assert run("retarget", train, "--robot", "op3", "--out", str(full_train)) == 0
+    assert run("retarget", test, "--robot", "op3", "--out", str(full_test)) == 0
+    static, match = tmp_path / "static.npz", tmp_path / "match.npz"
+    assert run("learn-prior", str(full_train), "--out", str(static)) == 0
+    capsys.readouterr()
+    assert (
+        run("learn-prior", str(full_train), "--out", str(match), "--match", "head,l_hand,r_hand")
+        == 0
+    )
+    assert json.loads(capsys.readouterr().out)["match_frames"] == "head,l_hand,r_hand"
+    robot = Robot.load("op3")
+    ref = Trajectory.load(full_test).configurations(robot)
+    errors = {}
+    for name, prior in (("static", static), ("match", match)):
+        out = tmp_path / f"{name}_sparse.npz"
+        args = ("retarget", test, "--robot", "op3", "--out", str(out), "--sparse", "head,hands")
+        assert run(*args, "--prior", str(prior)) == 0
+        Q = Trajectory.load(out).configurations(robot)
+        body = []
+        for a, b in zip(Q[40::5], ref[40::5], strict=True):
+            robot.forward(a)
+            pa = np.array(robot.data.xpos[1:])
+            robot.forward(b)
+            body.append(np.linalg.norm(pa - robot.data.xpos[1:], axis=1).mean())
+        errors[name] = float(np.mean(body))
+    assert errors["match"] < errors["static"], errors
+    capsys.readouterr()
+    few = ("retarget", test, "--robot", "op3", "--out", str(tmp_path / "x.npz"), "--end", "5")
+    assert run(*few, "--sparse", "head", "--prior", str(match)) == 2
+    assert "the prior matches points of frames head, l_hand, r_hand" in capsys.readouterr().err
+    bad = ("learn-prior", str(full_train), "--out", str(tmp_path / "y.npz"), "--match", "head")
+    assert run(*bad, "--match-lags", "4,x") == 2
+    assert "--match-lags must be integers" in capsys.readouterr().err

@@ -32,6 +32,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--latent-dim", type=int, default=3, help="SGPLVM latent dimension (3)")
     p.add_argument("--active", type=int, default=64, help="SGPLVM active-set size (64)")
     p.add_argument("--every", type=int, default=1, help="use every N-th frame (1)")
+    p.add_argument(
+        "--match",
+        default=None,
+        help="robot frames of the tracked points, head first, e.g. head,l_hand,r_hand: "
+        "also learn the matching of their recent window (a prior for sparse tracking)",
+    )
+    p.add_argument(
+        "--match-lags",
+        default="4,8,16",
+        help="with --match: tracked frames back whose points are matched too (4,8,16)",
+    )
+    p.add_argument("--match-k", type=int, default=10, help="with --match: examples averaged (10)")
+    p.add_argument(
+        "--dynamics-order", type=int, default=0, help="order of the latent dynamics (0: none)"
+    )
+    p.add_argument(
+        "--frame-step",
+        type=int,
+        default=1,
+        help="example frames (after --every) between two tracked frames (1)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_learn_prior)
 
@@ -64,6 +85,7 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         raise InputError(f"--every must be >= 1, got {args.every}")
     robot = Robot.load(names.pop())
     examples = [t.configurations(robot)[:: int(args.every)] for t in trajs]
+    match_frames, match_lags, match_k = _match_options(args)
     t0 = time.perf_counter()
     prior = StylePrior.fit(
         examples,
@@ -72,6 +94,11 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         n_components=args.components,
         latent_dim=args.latent_dim,
         active=args.active,
+        dynamics_order=int(args.dynamics_order),
+        frame_step=int(args.frame_step),
+        match_frames=match_frames,
+        match_lags=match_lags,
+        match_k=match_k,
     )
     seconds = time.perf_counter() - t0
     out = prior.save(args.out)
@@ -80,11 +107,28 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         "method": prior.method,
         "frames": sum(len(e) for e in examples),
         "features": prior.num_features,
+        "dynamics_order": prior.dynamics_order,
+        "match_frames": ",".join(prior.match_frames),
         "seconds": seconds,
         "out": str(out),
     }
     print_summary(summary, as_json=args.json)
     return 0
+
+
+def _match_options(args: argparse.Namespace) -> tuple[list[str], list[int], int]:
+    """``StylePrior.fit``'s ``match_frames``, ``match_lags`` and ``match_k`` from
+    ``--match``, ``--match-lags`` and ``--match-k`` (no frames without ``--match``)."""
+    if args.match is None:
+        return [], [], int(args.match_k)
+    frames = [f.strip() for f in str(args.match).split(",") if f.strip()]
+    try:
+        lags = [int(g) for g in str(args.match_lags).split(",") if g.strip()]
+    except ValueError:
+        raise InputError(
+            f"--match-lags must be integers like 4,8,16; got {args.match_lags!r}"
+        ) from None
+    return frames, lags, int(args.match_k)
 
 
 def print_summary(summary: dict[str, object], *, as_json: bool) -> None:

@@ -353,7 +353,13 @@ class Retargeter:
         self._setup_legs()
         self._build_problem(extra_tasks, collisions)
         # a style prior's temporal parts see each frame's targets and pose (sparse.py)
-        self._temporal = TemporalInputs.of(extra_tasks, [kp.frame for kp in mapping.keypoints])
+        self._temporal = TemporalInputs.of(
+            extra_tasks,
+            [
+                kp.frame if keypoints is None or kp.name in keypoints else ""
+                for kp in mapping.keypoints
+            ],
+        )
         self._balance = None
         if balance is not None:  # balance-aware retargeting (robot_ik.retarget.balance)
             from robot_ik.retarget.balance import BalanceHook

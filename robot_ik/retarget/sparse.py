@@ -45,9 +45,13 @@ STYLE_WEIGHT = 0.001
 ``benchmarks/style_bench.py`` chooses each method's settings by cross-validation on the
 training clip only (op3, two CMU walks): for the PCA prior it chose 0.001 with 131_01 as
 the training clip and 0.003 with 02_01."""
-MATCH_WEIGHT = 3.0
-"""Default weight of a prior's point matching relative to the style weight (the weight
-the bench's cross-validation chose; see ``benchmarks/style_bench.py``)."""
+MATCH_WEIGHT = 1.0
+"""Default weight of a prior's point matching relative to the style weight. The
+matching's rows then weigh 0.001 against the points, the row weight the bench's
+cross-validation chose (``benchmarks/style_bench.py``: 3 at the style weight 0.0003,
+training clip 131_01); through the retargeter, CMU 131_01 (and its mirror image) as the
+examples and 02_01 tracked from head and hands, it gave 28.6 mm of body error against
+36.9 mm without the matching (3 here: 29.0 mm)."""
 POSTURE_WEIGHT = 0.001
 """Default weight of the rest-pose posture of plain sparse IK: the weight the same
 cross-validation chose with 02_01 as the training clip (with 131_01 it chose 0.03, a
@@ -118,7 +122,7 @@ class TemporalInputs:
     @classmethod
     def of(cls, tasks: Sequence[Task], frames: Sequence[str]) -> TemporalInputs:
         """The style tasks among ``tasks``; ``frames``: the robot frame of each target
-        column of the loop.
+        column of the loop (``""`` for a column it does not track).
 
         Raises:
             InputError: a prior matches points of a frame the loop does not track.
@@ -127,11 +131,12 @@ class TemporalInputs:
         cols: list[NDArray[np.intp] | None] = []
         for t in style:
             want = t.prior.match_frames
-            missing = [f for f in want if f not in frames]
+            missing = [f for f in want if not f or f not in frames]
             if missing:
                 raise InputError(
                     f"the prior matches points of frames {', '.join(want)}; the tracked "
-                    f"points are {', '.join(frames)} (missing {', '.join(missing)})"
+                    f"points are {', '.join(f for f in frames if f)} (missing "
+                    f"{', '.join(missing)})"
                 )
             cols.append(
                 np.array([list(frames).index(f) for f in want], dtype=np.intp) if want else None
