@@ -296,3 +296,27 @@ def test_cli_learn_prior_with_matching_and_sparse_retarget(
     bad = ("learn-prior", str(full_train), "--out", str(tmp_path / "y.npz"), "--match", "head")
     assert run(*bad, "--match-lags", "4,x") == 2
     assert "--match-lags must be integers" in capsys.readouterr().err
+
+
+def test_a_weight_set_to_zero_after_the_problem_is_built_zeroes_its_rows() -> None:
+    """Regression: the task's row count followed its weights, so setting match_weight to
+    0 after an IK problem had been built made the next solve fail on a buffer of the
+    old size (a broadcast error)."""
+    from robot_ik.ik import PositionTask, build_problem, solve_problem
+
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _temporal_prior(robot)
+    task = StyleTask(prior, weight=0.01)
+    walk = _figure_walk(robot, 4, seed=2)
+    hand = PositionTask("hand", robot.frame_pose(walk[3], "hand")[0])
+    prob = build_problem(robot, [hand, task], q0=walk[2])
+    for q in walk[:3]:
+        task.observe(_points(robot, q))
+        task.advance(robot, q)
+    dim = task.dim
+    task.match_weight = 0.0
+    task.dynamics_weight = 0.0
+    res = solve_problem(prob, method="dls", max_iter=20)
+    assert task.dim == dim and np.isfinite(res.q).all()
+    e = task.compute_error(robot, res.q)
+    assert np.abs(e[prior.residual_dim :]).max() == 0.0

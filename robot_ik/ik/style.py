@@ -1185,9 +1185,13 @@ class StyleTask(WriterTask):
             so against position tasks in metres 0.001-0.01 lets the points win; as the
             second level of ``nullspace`` about 0.01 keeps the damped solve well scaled.
         dynamics_weight: weight ``w_d`` (≥ 0) of the dynamics' rows relative to the
-            static prior's (0: no dynamics rows).
+            static prior's (0 here: the task has no dynamics rows).
         match_weight: weight ``w_m`` (≥ 0) of the matching's rows relative to the
-            static prior's (0: no matching rows).
+            static prior's (0 here: the task has no matching rows).
+
+    The rows are fixed when the task is made (an IK problem sizes its buffers by them):
+    a weight changed later to 0 zeroes its rows, and a part made with weight 0 stays
+    without rows.
     """
 
     def __init__(
@@ -1209,16 +1213,10 @@ class StyleTask(WriterTask):
         self._pred: FloatArray | None = None  # the dynamics' prediction from _history
         self._points: list[FloatArray] = []  # tracked points of the last frames
         self._match_pred: FloatArray | None = None  # the matching's ŷ from _points
-
-    @property
-    def _dyn(self) -> _Dynamics | None:
-        d = self.prior._dynamics
-        return d if d is not None and self.dynamics_weight > 0 else None
-
-    @property
-    def _mat(self) -> _PointMatch | None:
-        m = self.prior._match
-        return m if m is not None and self.match_weight > 0 else None
+        # the temporal parts that have rows (fixed: the task's dim must not change)
+        d, m = prior._dynamics, prior._match
+        self._dyn = d if d is not None and self.dynamics_weight > 0 else None
+        self._mat = m if m is not None and self.match_weight > 0 else None
 
     @property
     def dim(self) -> int:
