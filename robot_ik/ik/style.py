@@ -34,8 +34,22 @@ base, a figure's root) are left out: where the body stands is not style. The Jac
   that example changed and is better by a nat), so a tracking loop pays about one kernel
   vector per IK iteration.
 
+**Temporal parts** (optional, for tracking a sequence from a few points; each conditions
+a frame on past frames only):
+
+* point matching (``match_frames=...``): the mean features ``ŷ`` of the ``k`` examples
+  whose tracked points, now and some frames back, are nearest the tracked ones, and the
+  Gaussian ``y ~ N(ŷ, S)`` with the examples' residual covariance ``S`` (the
+  nearest-neighbour control of Chai & Hodgins 2005, "Performance animation from
+  low-dimensional control signals"); the task's rows ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``;
+* latent linear dynamics (``dynamics_order=p``): ``z_t ~ N(A h_t + b, Q)`` on the
+  examples' principal coordinates ``z``, ``h_t`` the last ``p`` frames' ``z``, ``A``,
+  ``b`` by least squares within each example clip; the rows ``L⁻¹ (z - A h_t - b)``.
+
 :class:`StyleTask` puts a prior into any IK problem (``optimize``, ``dls``, the second
-level of ``nullspace`` via ``solve(..., secondary=[...])``) with a weight.
+level of ``nullspace`` via ``solve(..., secondary=[...])``) with a weight; a tracking loop
+gives its temporal parts the points (:meth:`StyleTask.observe`) and poses
+(:meth:`StyleTask.advance`) of the frames.
 """
 
 from __future__ import annotations
