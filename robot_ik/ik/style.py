@@ -34,8 +34,22 @@ base, a figure's root) are left out: where the body stands is not style. The Jac
   that example changed and is better by a nat), so a tracking loop pays about one kernel
   vector per IK iteration.
 
+**Temporal parts** (optional, for tracking a sequence from a few points; each conditions
+a frame on past frames only):
+
+* point matching (``match_frames=...``): the mean features ``ŷ`` of the ``k`` examples
+  whose tracked points, now and some frames back, are nearest the tracked ones, and the
+  Gaussian ``y ~ N(ŷ, S)`` with the examples' residual covariance ``S`` (the
+  nearest-neighbour control of Chai & Hodgins 2005, "Performance animation from
+  low-dimensional control signals"); the task's rows ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``;
+* latent linear dynamics (``dynamics_order=p``): ``z_t ~ N(A h_t + b, Q)`` on the
+  examples' principal coordinates ``z``, ``h_t`` the last ``p`` frames' ``z``, ``A``,
+  ``b`` by least squares within each example clip; the rows ``L⁻¹ (z - A h_t - b)``.
+
 :class:`StyleTask` puts a prior into any IK problem (``optimize``, ``dls``, the second
-level of ``nullspace`` via ``solve(..., secondary=[...])``) with a weight.
+level of ``nullspace`` via ``solve(..., secondary=[...])``) with a weight; a tracking loop
+gives its temporal parts the points (:meth:`StyleTask.observe`) and poses
+(:meth:`StyleTask.advance`) of the frames.
 """
 
 from __future__ import annotations
@@ -53,7 +67,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import InputError, ModelError
-from robot_ik.ik.tasks import Writer, WriterTask, check_weight, so3_jacobian_inverse
+from robot_ik.ik.tasks import Task, Writer, WriterTask, check_weight, so3_jacobian_inverse
 from robot_ik.robot import Joint, Robot
 
 log = logging.getLogger(__name__)
@@ -69,9 +83,11 @@ __all__ = [
     "PRIOR_METHODS",
     "StylePrior",
     "StyleTask",
+    "advance_tasks",
     "bundled_prior",
     "bundled_priors",
     "load_prior",
+    "observe_tasks",
 ]
 
 
@@ -449,6 +465,235 @@ def _gp_model(
     return _GP(mean, X, Yc, w, a, b, g, Kinv, Kinv @ Yc, (Yc + mean) * w)
 
 
+# ------------------------------------------------------------------- dynamics
+@dataclass(frozen=True)
+class _Dynamics:
+    """A linear dynamical model of the examples' latent coordinates ``z = Pᵀ (y - μ)``
+    (``P``: the k principal directions of the features): with the history
+    ``h_t = [z_{t-s}; z_{t-2s}; …; z_{t-ps}]`` of the last ``p`` tracked frames (``s``
+    example frames apart), ``z_t ~ N(A h_t + b, Q)``. The residual
+    ``r = L⁻¹ (z_t - A h_t - b)`` with ``Q = L Lᵀ`` gives ``½‖r‖² = -ln p(z_t | h_t)``
+    up to a constant."""
+
+    mean: FloatArray  # (D,) μ
+    basis: FloatArray  # (D, k) P
+    A: FloatArray  # (k, p k)
+    b: FloatArray  # (k,)
+    noise: FloatArray  # (k, k) Q
+    step: int  # s: example frames between two tracked frames
+    whiten: FloatArray = field(repr=False)  # (k, k) L⁻¹
+
+    @property
+    def order(self) -> int:
+        return self.A.shape[1] // self.A.shape[0]
+
+    @property
+    def dim(self) -> int:
+        return self.A.shape[0]
+
+    def latent(self, y: FloatArray) -> FloatArray:
+        """``z = Pᵀ (y - μ)`` (k,) of features ``y`` (D,)."""
+        return self.basis.T @ (y - self.mean)
+
+    def predict(self, history: Sequence[FloatArray]) -> FloatArray:
+        """The predicted latent ``A h + b`` from the last ``p`` latents, newest last."""
+        h = np.concatenate([history[-1 - i] for i in range(self.order)])
+        return self.A @ h + self.b
+
+    def residual(self, y: FloatArray, pred: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``r = L⁻¹ (z - pred)`` and ``∂r/∂y`` (k, D)."""
+        Ry = self.whiten @ self.basis.T
+        return Ry @ (y - self.mean) - self.whiten @ pred, Ry
+
+
+def _dynamics_model(
+    mean: FloatArray, basis: FloatArray, A: FloatArray, b: FloatArray, noise: FloatArray, step: int
+) -> _Dynamics:
+    L = np.linalg.cholesky(noise)
+    return _Dynamics(mean, basis, A, b, noise, int(step), np.linalg.inv(L))
+
+
+def _fit_dynamics(
+    clips: Sequence[FloatArray],
+    *,
+    variance_kept: float,
+    order: int,
+    step: int,
+    process_noise: float,
+) -> _Dynamics:
+    """Least-squares ``A, b`` and the residual covariance ``Q`` (plus ``process_noise``
+    on its diagonal) of the latent trajectories of feature sequences ``clips`` (each
+    (F_i, D); no transition crosses from one clip into the next)."""
+    if order < 1 or step < 1:
+        raise InputError(f"dynamics order and step must be >= 1; got {order} and {step}")
+    if not process_noise >= 0.0:
+        raise InputError(f"process_noise must be >= 0 [rad²]; got {process_noise}")
+    Y = np.concatenate(clips)
+    mean = Y.mean(axis=0)
+    lam, U = np.linalg.eigh(np.cov(Y, rowvar=False, bias=True).reshape(Y.shape[1], -1))
+    lam, U = np.maximum(lam[::-1], 0.0), U[:, ::-1]
+    share = np.cumsum(lam) / max(float(lam.sum()), 1e-300)
+    k = min(int(np.searchsorted(share, variance_kept) + 1), Y.shape[1])
+    basis = U[:, :k]
+    H, Z = [], []
+    lag = order * step
+    for c in clips:
+        z = (c - mean) @ basis
+        for t in range(lag, len(z)):
+            H.append(np.concatenate([z[t - (i + 1) * step] for i in range(order)]))
+            Z.append(z[t])
+    if len(Z) <= order * k + 1:
+        raise InputError(
+            f"dynamics of order {order} over {k} latent dimensions need more than "
+            f"{order * k + 1} transitions {step} frames apart within one clip; the "
+            f"examples have {len(Z)}"
+        )
+    Hb = np.hstack([np.array(H), np.ones((len(H), 1))])
+    Zs = np.array(Z)
+    ridge = 1e-9 * float(np.trace(Hb.T @ Hb)) / Hb.shape[1]
+    coef = np.linalg.solve(Hb.T @ Hb + ridge * np.eye(Hb.shape[1]), Hb.T @ Zs)  # (p k + 1, k)
+    E = Zs - Hb @ coef
+    noise = E.T @ E / len(E) + max(process_noise, 1e-10) * np.eye(k)
+    return _dynamics_model(mean, basis, coef[:-1].T, coef[-1], noise, step)
+
+
+# --------------------------------------------------------- tracked-point matching
+_MATCH_EXCLUDE = 30
+"""Example frames either side of an example (same clip) left out of its own neighbours
+when the matching's residual covariance is estimated."""
+
+
+def _point_features(history: Sequence[FloatArray], lags: Sequence[int]) -> FloatArray:
+    """Features of tracked points (F,): with the current points ``P = history[-1]``
+    (K, 3) [m], in a heading frame whose lateral axis is the horizontal part of
+    ``P[1] - P[2]`` (the hands), the points relative to ``P[0]`` (the head), ``P[0]``'s
+    height, and the points ``lag`` frames back relative to the current ``P[0]`` (the
+    oldest frame there is where the history is shorter)."""
+    P = history[-1]
+    lat = np.array([P[1, 0] - P[2, 0], P[1, 1] - P[2, 1], 0.0])
+    n = float(np.linalg.norm(lat))
+    lat = lat / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
+    R = np.array([[lat[1], -lat[0], 0.0], lat, [0.0, 0.0, 1.0]])  # rows: forward, lateral, up
+    out = [((P[1:] - P[0]) @ R.T).ravel(), P[0, 2:3]]
+    for g in lags:
+        out.append(((history[max(len(history) - 1 - g, 0)] - P[0]) @ R.T).ravel())
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class _PointMatch:
+    """Poses from a window of tracked points: the mean features of the ``k`` examples
+    whose point features (:func:`_point_features`, standardized) are nearest, as the
+    mean of a Gaussian ``y ~ N(ŷ, S)`` with the examples' residual covariance ``S`` (the
+    nearest-neighbour control of Chai & Hodgins 2005, "Performance animation from
+    low-dimensional control signals"). The residual is ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``."""
+
+    frames: tuple[str, ...]  # the tracked points' robot frames, head first, then the hands
+    lags: tuple[int, ...]  # [tracked frames]
+    step: int  # example frames per tracked frame
+    k: int
+    X: FloatArray  # (N, F) standardized point features of the examples
+    x_mean: FloatArray  # (F,)
+    x_scale: FloatArray  # (F,)
+    Y: FloatArray  # (N, D) the examples' pose features
+    noise: FloatArray  # (D, D) S
+    whiten: FloatArray = field(repr=False)  # (D, D) L⁻¹
+
+    @property
+    def dim(self) -> int:
+        return self.Y.shape[1]
+
+    @property
+    def depth(self) -> int:
+        """Tracked frames of point history the features look back on."""
+        return max(self.lags, default=0) + 1
+
+    def neighbours(
+        self, x: FloatArray, exclude: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.intp]:
+        """Indices of the ``k`` examples nearest the standardized features ``x``."""
+        d = ((self.X - x) ** 2).sum(axis=1)
+        if exclude is not None:
+            d[exclude] = np.inf
+        return np.asarray(np.argpartition(d, self.k)[: self.k], dtype=np.intp)
+
+    def predict(self, history: Sequence[FloatArray]) -> FloatArray:
+        """``ŷ`` (D,) from the tracked points of the last frames, newest last."""
+        x = (_point_features(history, self.lags) - self.x_mean) / self.x_scale
+        return np.asarray(self.Y[self.neighbours(x)].mean(axis=0))
+
+    def residual(self, y: FloatArray, pred: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return self.whiten @ (y - pred), self.whiten
+
+
+def _match_model(
+    frames: Sequence[str],
+    lags: Sequence[int],
+    step: int,
+    k: int,
+    X: FloatArray,
+    x_mean: FloatArray,
+    x_scale: FloatArray,
+    Y: FloatArray,
+    noise: FloatArray,
+) -> _PointMatch:
+    whiten = np.linalg.inv(np.linalg.cholesky(noise))
+    return _PointMatch(
+        tuple(frames),
+        tuple(int(g) for g in lags),
+        int(step),
+        int(k),
+        X,
+        x_mean,
+        x_scale,
+        Y,
+        noise,
+        whiten,
+    )
+
+
+def _fit_match(
+    robot: Robot,
+    clips: Sequence[FloatArray],
+    Ys: Sequence[FloatArray],
+    *,
+    frames: Sequence[str],
+    lags: Sequence[int],
+    step: int,
+    k: int,
+    floor: float,
+) -> _PointMatch:
+    """The matching model of the example clips (configurations and their features)."""
+    if len(frames) < 3:
+        raise InputError(
+            f"point matching needs the head and two hands (3 frames); got {list(frames)}"
+        )
+    if k < 1 or step < 1 or any(g < 1 for g in lags):
+        raise InputError(f"match_k, step and lags must be >= 1; got {k}, {step}, {list(lags)}")
+    X, clip_of = [], []
+    for c_i, c in enumerate(clips):
+        P = np.array([[robot.frame_pose(q, f)[0] for f in frames] for q in c])
+        for t in range(len(c)):
+            hist = [P[max(t - g * step, 0)] for g in range(max(lags, default=0), -1, -1)]
+            X.append(_point_features(hist, lags))
+            clip_of.append(c_i)
+    Xa, Y = np.array(X), np.concatenate(Ys)
+    if len(Xa) <= k:
+        raise InputError(f"point matching with match_k={k} needs more than {k} examples")
+    x_mean, x_scale = Xa.mean(axis=0), Xa.std(axis=0) + 1e-6
+    m = _match_model(
+        frames, lags, step, k, (Xa - x_mean) / x_scale, x_mean, x_scale, Y, np.eye(Y.shape[1])
+    )
+    idx, owner = np.arange(len(Y)), np.array(clip_of)
+    E = []
+    for i in range(0, len(Y), 5):
+        near = (owner == owner[i]) & (np.abs(idx - i) <= _MATCH_EXCLUDE)
+        E.append(Y[i] - Y[m.neighbours(m.X[i], exclude=near)].mean(axis=0))
+    Ea = np.array(E)
+    noise = Ea.T @ Ea / len(Ea) + floor * np.eye(Y.shape[1])
+    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise)
+
+
 # ----------------------------------------------------------------- the prior
 class StylePrior:
     """A pose prior learned from example poses of one robot (or human figure).
@@ -472,6 +717,8 @@ class StylePrior:
         reference: FloatArray,
         model: _PCA | _GP,
         base_joint: str | None = None,
+        dynamics: _Dynamics | None = None,
+        match: _PointMatch | None = None,
     ) -> None:
         self.method: PriorMethod = method
         self.robot_name = str(robot_name)
@@ -480,6 +727,8 @@ class StylePrior:
         self.reference = np.array(reference, dtype=float)  # the joints' qpos, concatenated
         self._model = model
         self.base_joint = base_joint
+        self._dynamics = dynamics
+        self._match = match
         self._bound: tuple[Robot, _Features] | None = None
 
     # ---------------------------------------------------------------- fitting
@@ -499,6 +748,12 @@ class StylePrior:
         max_iter: int = 300,
         seed: int = 0,
         base: bool = True,
+        dynamics_order: int = 0,
+        frame_step: int = 1,
+        process_noise: float = 0.0,
+        match_frames: Sequence[str] = (),
+        match_lags: Sequence[int] = (),
+        match_k: int = 10,
     ) -> StylePrior:
         """Learn a prior from example poses.
 
@@ -518,6 +773,21 @@ class StylePrior:
             max_iter: L-BFGS iterations of the SGPLVM fit.
             seed: seed of the active-set choice.
             base: with a free base, model its height and tilt (three features) too.
+            dynamics_order: with ``p > 0``, also learn a latent linear dynamical model of
+                order ``p`` from the examples as trajectories (each array of a list is
+                one clip; see :meth:`predict`), which a :class:`StyleTask` uses to
+                condition each tracked frame on the previous ones.
+            frame_step: example frames between two tracked frames (the tracked
+                sequence's frame period over the examples'), for the dynamics and the
+                matching's lags.
+            process_noise: variance added to the dynamics' process noise [rad²].
+            match_frames: with the robot frames of tracked points (head, then the two
+                hands), also learn the point matching (see :meth:`match_pose`) from the
+                examples as trajectories, which a :class:`StyleTask` given the points
+                (:meth:`StyleTask.observe`) uses as a pose prior conditioned on them.
+            match_lags: tracked frames back (``frame_step`` example frames each)
+                whose points the matching also compares.
+            match_k: examples averaged by the matching.
 
         Raises:
             InputError: bad examples, too few of them, an unknown method or joint.
@@ -526,14 +796,58 @@ class StylePrior:
             raise InputError(
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
-        Q = _examples(examples, robot)
+        clips = _clips(examples, robot)
+        prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
+        feats = prior._features(robot)
+        buf = np.zeros(robot.nv)
+        D = feats.nb + len(feats.dofs)
+        Yc = [np.array([feats.y(robot.model, q, buf) for q in c]).reshape(-1, D) for c in clips]
+        Y = np.concatenate(Yc)
+        if dynamics_order:
+            prior._dynamics = _fit_dynamics(
+                Yc,
+                variance_kept=variance_kept,
+                order=dynamics_order,
+                step=frame_step,
+                process_noise=process_noise,
+            )
+        if match_frames:
+            prior._match = _fit_match(
+                robot,
+                clips,
+                Yc,
+                frames=match_frames,
+                lags=match_lags,
+                step=frame_step,
+                k=match_k,
+                floor=min_variance,
+            )
+        if method == "pca":
+            prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
+        else:
+            prior._model = _fit_gp(
+                Y, latent_dim=latent_dim, active=active, max_iter=max_iter, seed=seed
+            )
+        return prior
+
+    @classmethod
+    def _unfitted(
+        cls,
+        method: PriorMethod,
+        robot: Robot,
+        Q: FloatArray,
+        joints: Sequence[str] | None,
+        *,
+        base: bool,
+    ) -> StylePrior:
+        """A prior over ``joints`` with the examples' mean as its reference, no model yet."""
         chosen = _prior_joints(robot, joints)
         ref = robot.q_neutral
         for jt in chosen:
             s = slice(jt.qpos_adr, jt.qpos_adr + jt.nq)
             ref[s] = _mean_quaternion(Q[:, s]) if jt.type == "ball" else Q[:, s].mean(axis=0)
         reference = np.concatenate([ref[jt.qpos_adr : jt.qpos_adr + jt.nq] for jt in chosen])
-        prior = cls(
+        return cls(
             method,
             robot_name=robot.name,
             joint_names=[jt.name for jt in chosen],
@@ -544,16 +858,6 @@ class StylePrior:
             if base
             else None,
         )
-        feats = prior._features(robot)
-        buf = np.zeros(robot.nv)
-        Y = np.array([feats.y(robot.model, q, buf) for q in Q])
-        if method == "pca":
-            prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
-        else:
-            prior._model = _fit_gp(
-                Y, latent_dim=latent_dim, active=active, max_iter=max_iter, seed=seed
-            )
-        return prior
 
     # ------------------------------------------------------------ scoring
     @property
@@ -592,6 +896,72 @@ class StylePrior:
         feats = self._features(robot)
         y = self.features(robot, q)
         return feats.jac(y, robot.check_q(q), robot.nv).T @ self._model.nll(y)[1]
+
+    @property
+    def dynamics_order(self) -> int:
+        """Order ``p`` of the latent dynamics (0: a static prior)."""
+        return 0 if self._dynamics is None else self._dynamics.order
+
+    @property
+    def dynamics_step(self) -> int:
+        """Example frames between two tracked frames of the dynamics (0: none)."""
+        return 0 if self._dynamics is None else self._dynamics.step
+
+    def predict(self, robot: Robot, previous: Sequence[ArrayLike]) -> FloatArray:
+        """The dynamics' predicted features (D,) of the next tracked frame: the mean of
+        ``z_t`` given the last :attr:`dynamics_order` configurations (oldest first),
+        mapped back as ``μ + P z`` (the features off the latent subspace at ``μ``).
+
+        Raises:
+            InputError: the prior has no dynamics, or too few previous frames.
+        """
+        dyn = self._dynamics_or_raise()
+        if len(previous) < dyn.order:
+            raise InputError(
+                f"the dynamics of order {dyn.order} need {dyn.order} previous frames; "
+                f"got {len(previous)}"
+            )
+        hist = [dyn.latent(self.features(robot, q)) for q in previous]
+        return np.asarray(dyn.mean + dyn.basis @ dyn.predict(hist))
+
+    @property
+    def match_frames(self) -> tuple[str, ...]:
+        """The robot frames of the tracked points the matching reads (empty: none)."""
+        return () if self._match is None else self._match.frames
+
+    def match_pose(self, points: Sequence[ArrayLike]) -> FloatArray:
+        """The matching's pose features ŷ (D,): the mean features of the examples
+        whose tracked points over the last frames look most like ``points``.
+
+        Args:
+            points: the tracked points of the last frames, oldest first, each (K, 3)
+                [m] in :attr:`match_frames` order, in the robot's world (z up).
+
+        Raises:
+            InputError: the prior has no matching, or points of another shape.
+        """
+        m = self._match
+        if m is None:
+            raise InputError(
+                "this prior has no point matching; fit one with "
+                "StylePrior.fit(..., match_frames=('head', 'l_hand', 'r_hand'))"
+            )
+        hist = [np.asarray(p, dtype=float) for p in points]
+        if not hist or any(p.shape != (len(m.frames), 3) for p in hist):
+            raise InputError(
+                f"points must be a non-empty list of ({len(m.frames)}, 3) arrays "
+                f"(frames {', '.join(m.frames)})"
+            )
+        if not all(np.isfinite(p).all() for p in hist):
+            raise InputError("tracked points contain NaN or inf; every value must be finite")
+        return m.predict(hist)
+
+    def _dynamics_or_raise(self) -> _Dynamics:
+        if self._dynamics is None:
+            raise InputError(
+                "this prior has no dynamics; fit one with StylePrior.fit(..., dynamics_order=2)"
+            )
+        return self._dynamics
 
     def _features(self, robot: Robot) -> _Features:
         if self._bound is not None and self._bound[0] is robot:
@@ -649,6 +1019,28 @@ class StylePrior:
                 "w": m.w,
                 "hyper": np.array([m.alpha, m.beta, m.gamma]),
             }
+        if self._dynamics is not None:
+            d = self._dynamics
+            arrays |= {
+                "dyn_mean": d.mean,
+                "dyn_basis": d.basis,
+                "dyn_A": d.A,
+                "dyn_b": d.b,
+                "dyn_noise": d.noise,
+                "dyn_step": np.array(d.step),
+            }
+        if self._match is not None:
+            mt = self._match
+            arrays |= {
+                "match_frames": np.array(mt.frames),
+                "match_lags": np.array(mt.lags, dtype=int),
+                "match_step_k": np.array([mt.step, mt.k]),
+                "match_X": mt.X,
+                "match_x_mean": mt.x_mean,
+                "match_x_scale": mt.x_scale,
+                "match_Y": mt.Y,
+                "match_noise": mt.noise,
+            }
         with p.open("wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
         return p
@@ -681,6 +1073,30 @@ class StylePrior:
             model = _gp_model(data["mean"], data["X"], data["Yc"], data["w"], a, b, g)
         else:
             raise ModelError(f"{p}: unknown prior method {method!r}; methods: pca, sgplvm")
+        dynamics = None
+        if "dyn_A" in data:
+            dynamics = _dynamics_model(
+                data["dyn_mean"],
+                data["dyn_basis"],
+                data["dyn_A"],
+                data["dyn_b"],
+                data["dyn_noise"],
+                int(data["dyn_step"]),
+            )
+        match = None
+        if "match_X" in data:
+            step, k = (int(v) for v in data["match_step_k"])
+            match = _match_model(
+                [str(f) for f in data["match_frames"]],
+                [int(g) for g in data["match_lags"]],
+                step,
+                k,
+                data["match_X"],
+                data["match_x_mean"],
+                data["match_x_scale"],
+                data["match_Y"],
+                data["match_noise"],
+            )
         return cls(
             method,  # type: ignore[arg-type]
             robot_name=str(data["robot"]),
@@ -689,20 +1105,34 @@ class StylePrior:
             reference=data["reference"],
             model=model,
             base_joint=str(data["base_joint"]) or None if "base_joint" in data else None,
+            dynamics=dynamics,
+            match=match,
         )
 
     def __repr__(self) -> str:
         return (
             f"StylePrior(method={self.method!r}, robot={self.robot_name!r}, "
-            f"features={self.num_features})"
+            f"features={self.num_features}, dynamics_order={self.dynamics_order})"
         )
 
 
-def _examples(examples: ArrayLike | Sequence[ArrayLike], robot: Robot) -> FloatArray:
+def _clips(examples: ArrayLike | Sequence[ArrayLike], robot: Robot) -> list[FloatArray]:
+    """The examples as a list of clips, each (F_i, nq)."""
     if isinstance(examples, list | tuple) and examples and np.ndim(examples[0]) == 2:
-        arr = np.concatenate([np.asarray(e, dtype=float) for e in examples])
+        clips = [np.asarray(e, dtype=float) for e in examples]
     else:
-        arr = np.asarray(examples, dtype=float)
+        clips = [np.asarray(examples, dtype=float)]
+    bad = [c.shape for c in clips if c.ndim != 2 or c.shape[1] != robot.nq]
+    if bad:
+        raise InputError(
+            f"examples must be configurations of robot {robot.name!r}, shape (F, {robot.nq}); "
+            f"got {bad[0]}"
+        )
+    return clips
+
+
+def _examples(clips: list[FloatArray], robot: Robot) -> FloatArray:
+    arr = np.concatenate(clips)
     if arr.ndim != 2 or arr.shape[1] != robot.nq:
         raise InputError(
             f"examples must be configurations of robot {robot.name!r}, shape (F, {robot.nq}); "
@@ -751,23 +1181,90 @@ class StyleTask(WriterTask):
     ``‖e‖² = 2 w² NLL(q) + const``: a Gauss-Newton method (``dls``, ``nullspace``)
     steps along the likelihood, ``optimize`` minimizes it with the other tasks.
 
+    With a prior that has dynamics (``StylePrior.fit(..., dynamics_order=p)``), a
+    tracking loop calls :meth:`advance` with each frame's solved pose; the task then adds
+    the rows ``w_d L⁻¹ (z(q) - A h - b)`` of the dynamics given the last ``p`` frames
+    (only past frames: the loop is causal), so that ``‖e‖²/2w²`` is the static NLL plus
+    ``w_d²`` times ``-ln p(z_t | h_t)``. Until ``p`` frames have been advanced those rows
+    are zero.
+
+    With a prior that has point matching (``StylePrior.fit(..., match_frames=...)``),
+    the loop calls :meth:`observe` with each frame's tracked points before its solve;
+    the task then adds the rows ``w_m L⁻¹ (y(q) - ŷ)`` of the matching's Gaussian
+    (:meth:`StylePrior.match_pose`), zero until the first observation.
+
     Args:
         prior: a fitted :class:`StylePrior`.
         weight: row weight (≥ 0). Its residual is in standard deviations of the examples,
             so against position tasks in metres 0.001-0.01 lets the points win; as the
             second level of ``nullspace`` about 0.01 keeps the damped solve well scaled.
+        dynamics_weight: weight ``w_d`` (≥ 0) of the dynamics' rows relative to the
+            static prior's (0 here: the task has no dynamics rows).
+        match_weight: weight ``w_m`` (≥ 0) of the matching's rows relative to the
+            static prior's (0 here: the task has no matching rows).
+
+    The rows are fixed when the task is made (an IK problem sizes its buffers by them):
+    a weight changed later to 0 zeroes its rows, and a part made with weight 0 stays
+    without rows.
     """
 
-    def __init__(self, prior: StylePrior, *, weight: float = 1.0) -> None:
+    def __init__(
+        self,
+        prior: StylePrior,
+        *,
+        weight: float = 1.0,
+        dynamics_weight: float = 1.0,
+        match_weight: float = 1.0,
+    ) -> None:
         if not isinstance(prior, StylePrior):
             raise InputError(f"a StyleTask needs a StylePrior, got {type(prior).__name__}")
         self.prior = prior
         self.weight = check_weight(weight)
+        self.dynamics_weight = check_weight(dynamics_weight, "dynamics_weight")
+        self.match_weight = check_weight(match_weight, "match_weight")
         self._latent = _LatentState()  # the last inner minimizer (SGPLVM warm start)
+        self._history: list[FloatArray] = []  # latents of the last frames, newest last
+        self._pred: FloatArray | None = None  # the dynamics' prediction from _history
+        self._points: list[FloatArray] = []  # tracked points of the last frames
+        self._match_pred: FloatArray | None = None  # the matching's ŷ from _points
+        # the temporal parts that have rows (fixed: the task's dim must not change)
+        d, m = prior._dynamics, prior._match
+        self._dyn = d if d is not None and self.dynamics_weight > 0 else None
+        self._mat = m if m is not None and self.match_weight > 0 else None
 
     @property
     def dim(self) -> int:
-        return self.prior.residual_dim
+        d, m = self._dyn, self._mat
+        return self.prior.residual_dim + (0 if d is None else d.dim) + (0 if m is None else m.dim)
+
+    def observe(self, points: ArrayLike) -> None:
+        """The tracked points (K, 3) [m] of the frame about to be solved, in the order of
+        :attr:`StylePrior.match_frames` (no effect without point matching).
+
+        Raises:
+            InputError: points of another shape, or not finite.
+        """
+        m = self._mat
+        if m is None:
+            return
+        hist = [*self._points, np.asarray(points, dtype=float)][-m.depth :]
+        self._match_pred = self.prior.match_pose(hist)
+        self._points = hist
+
+    def advance(self, robot: Robot, q: ArrayLike) -> None:
+        """Take ``q`` (nq,) as the pose of the frame just tracked: the next solves'
+        dynamics rows condition on it (no effect without dynamics)."""
+        d = self._dyn
+        if d is None:
+            return
+        self._history = [*self._history, d.latent(self.prior.features(robot, q))][-d.order :]
+        self._pred = d.predict(self._history) if len(self._history) == d.order else None
+
+    def reset(self) -> None:
+        """Forget the tracked frames (a new sequence starts) and the latent warm start."""
+        self._history, self._pred = [], None
+        self._points, self._match_pred = [], None
+        self._latent = _LatentState()
 
     def bind(self, robot: Robot) -> None:
         self.prior._features(robot)
@@ -779,18 +1276,53 @@ class StyleTask(WriterTask):
         feats = self.prior._features(robot)
         model, data, nv = robot.model, robot.data, robot.nv
         res = self.prior._model.residual
-        w = self.weight
+        n = self.prior.residual_dim
         state = self._latent
         buf = np.zeros(nv)
 
         def write() -> tuple[float, float]:
+            w = self.weight
             y = feats.y(model, data.qpos, buf)
             r, Ry = res(y, state)
-            e[:] = w * r
-            J[:] = (w * Ry) @ feats.jac(y, data.qpos, nv)
+            Jy = feats.jac(y, data.qpos, nv)
+            e[:n] = w * r
+            J[:n] = (w * Ry) @ Jy
+            a = n
+            extra: tuple[tuple[_Dynamics | _PointMatch | None, FloatArray | None, float], ...]
+            extra = (
+                (self._dyn, self._pred, self.dynamics_weight),
+                (self._mat, self._match_pred, self.match_weight),
+            )
+            for part, pred, wx in extra:
+                if part is None:
+                    continue
+                b = a + part.dim
+                if pred is None:
+                    e[a:b], J[a:b] = 0.0, 0.0
+                else:
+                    rx, Rx = part.residual(y, pred)
+                    e[a:b] = (w * wx) * rx
+                    J[a:b] = (w * wx * Rx) @ Jy
+                a = b
             return 0.0, 0.0
 
         return write
+
+
+def observe_tasks(tasks: Sequence[Task], points: ArrayLike) -> None:
+    """Call :meth:`StyleTask.observe` of every style task among ``tasks`` with the
+    tracked points (K, 3) [m] of the frame about to be solved."""
+    for t in tasks:
+        if isinstance(t, StyleTask):
+            t.observe(points)
+
+
+def advance_tasks(tasks: Sequence[Task], robot: Robot, q: ArrayLike) -> None:
+    """Call :meth:`StyleTask.advance` of every style task among ``tasks`` with the
+    pose ``q`` of the frame just tracked (for a tracking loop's list of tasks)."""
+    for t in tasks:
+        if isinstance(t, StyleTask):
+            t.advance(robot, q)
 
 
 # ------------------------------------------------------------- bundled priors
