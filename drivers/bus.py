@@ -37,9 +37,11 @@ import logging
 import termios
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
 
 from robot_ik.drivers.errors import (
     BusCorruptPacket,
@@ -61,6 +63,10 @@ from robot_ik.drivers.tables import (
 )
 from robot_ik.drivers.usb_latency import latency_timer_path, usb_latency_timer
 from robot_ik.errors import InputError, UnknownNameError
+
+if TYPE_CHECKING:
+    from robot_ik.drivers.calibration import TickScale
+    from robot_ik.drivers.control_tick import TickPlan
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -160,6 +166,7 @@ class ServoBus(ABC):
         self._models: dict[int, ServoModel] = {}
         # (register, ids) -> checked ids and register, for the control-loop calls.
         self._plans: dict[tuple[str, tuple[int, ...]], Plan] = {}
+        self._plan_epoch = 0  # counts the starts over of the plans (tick plans compare it)
         for sid, name in (models or {}).items():
             self._learn_model(self._check_id(sid), model_by_name(name))
         self._open = False
@@ -300,6 +307,7 @@ class ServoBus(ABC):
         """Record servo ``sid``'s register table (from a ping or the caller)."""
         self._models[sid] = model
         self._plans.clear()
+        self._plan_epoch += 1
 
     def _learn_model_number(self, sid: int, number: int) -> None:
         """Record the table of the model servo ``sid`` answered a ping with (unknown
@@ -550,11 +558,29 @@ class ServoBus(ABC):
             ServoHardwareError: a servo flags a hardware error.
         """
         wplan, ints, wire = self._sync_write_args(write_register, values)
-        rplan = self.plan(read_register, ids)
+        return self._write_read_plans(wplan, ints, wire, self.plan(read_register, ids))
+
+    def _write_read_plans(
+        self,
+        wplan: Plan,
+        ints: list[int],
+        wire: list[int],
+        rplan: Plan,
+        *,
+        first_try: Callable[[], dict[int, int] | None] | None = None,
+    ) -> dict[int, int]:
+        """:meth:`write_read` of checked plans and values (``wire``: as
+        :meth:`Register.to_wire` gave them); ``first_try``: the first try, in place of
+        :meth:`_fast_write_read` (a compiled tick handing over what it started)."""
         first: BaseException | None = None
-        if wplan.fast is not None and rplan.fast is not None and self._open:
+        if first_try is not None or (wplan.fast is not None and rplan.fast is not None):
             try:
-                out = None if self._needs_reopen else self._fast_write_read(wplan, wire, rplan)
+                if first_try is not None:
+                    out = first_try()
+                elif self._open and not self._needs_reopen:
+                    out = self._fast_write_read(wplan, wire, rplan)
+                else:
+                    out = None
             except (_Failure, OSError, termios.error) as exc:
                 first = exc  # the first try: _transact counts it and retries
             else:
@@ -562,7 +588,7 @@ class ServoBus(ABC):
                     return out
         if first is None:  # no fast path now: the two transactions
             self._sync_write(wplan, ints, wire)
-            return self.read(read_register, rplan.ids)
+            return self.read(rplan.register.name, rplan.ids)
 
         def go() -> dict[int, int]:
             out = self._fast_write_read(wplan, wire, rplan, retry=True)
@@ -572,6 +598,73 @@ class ServoBus(ABC):
             return self._read_retry(rplan)
 
         return self._transact(f"sync write {wplan.label}, {rplan.read_what}", go, first=first)
+
+    # -- the control loop's tick as one compiled call ---------------------------
+    @property
+    def plan_epoch(self) -> int:
+        """How often the bus has started its plans over (a ping learned a model): a
+        :class:`~robot_ik.drivers.control_tick.TickPlan` of an older epoch is stale."""
+        return self._plan_epoch
+
+    def tick_plan(
+        self,
+        write_register: str,
+        read_register: str,
+        ids: Iterable[int],
+        *,
+        scale: TickScale | None = None,
+    ) -> TickPlan | None:
+        """The plan of a control tick (:meth:`tick`, :meth:`try_tick`): ``write_register``
+        sync written, ``read_register`` of ``ids`` sync read, in radians through
+        ``scale`` or in ticks. Made once (it compiles the kernel, or loads it from
+        numba's cache, the first time in a process); None where this bus has no
+        compiled path (the tick then runs :meth:`write_read`).
+
+        Raises:
+            UnknownNameError: no such register in a servo's table.
+            InputError: bad ids; ``write_register`` not a writable RAM register.
+        """
+        return None
+
+    def try_tick(self, tick: TickPlan, goals: Sequence[float] | np.ndarray) -> np.ndarray | None:
+        """One control tick of ``tick`` on the compiled path: ``goals`` (one per id;
+        [rad] with a tick scale, else [ticks]) written, the positions read back (same
+        units), as :meth:`write_read` would, failures retried as there. None when the
+        compiled path did not run (nothing was sent: no descriptor, a stale plan, a
+        goal outside its range, a packet that needs byte stuffing...): the caller
+        takes the Python path, which refuses bad goals with its typed error."""
+        return None
+
+    def tick(self, tick: TickPlan, goals: Sequence[float] | np.ndarray) -> np.ndarray:
+        """One control tick (:meth:`try_tick`; else :meth:`write_read` of the same goals).
+
+        Returns:
+            The positions read, one per id of ``tick`` ([rad] with a tick scale, else
+            [ticks], int64).
+
+        Raises:
+            InputError: not one goal per id; a goal outside its register's range.
+            CommandOutOfRange: with a tick scale, a goal outside its calibrated range.
+            BusTimeout, BusCorruptPacket: after the retries.
+        """
+        out = self.try_tick(tick, goals)
+        if out is not None:
+            return out
+        values = np.asarray(goals, dtype=float).reshape(-1)
+        if values.size != len(tick.ids):
+            raise InputError(
+                f"a tick of ids {list(tick.ids)} needs {len(tick.ids)} goals, got {values.size}"
+            )
+        ticks = tick.scale.to_ticks(values) if tick.scale is not None else [int(v) for v in values]
+        got = self.write_read(
+            tick.write.name, dict(zip(tick.ids, ticks, strict=True)), tick.read.name, tick.ids
+        )
+        present = [got[sid] for sid in tick.ids]
+        return (
+            tick.scale.to_rad(present)
+            if tick.scale is not None
+            else np.array(present, dtype=np.int64)
+        )
 
     def _sync_write_args(
         self, register: str, values: Mapping[int, int]

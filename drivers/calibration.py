@@ -257,3 +257,8 @@ class TickScale:
     def to_rad(self, ticks: list[int]) -> NDArray[np.float64]:
         """Joint angles [rad] of ``ticks`` (one per joint, calibration order)."""
         return (np.array(ticks, dtype=float) - self._zero) * self._direction * self._rad_per_tick
+
+    def rows(self) -> NDArray[np.float64]:
+        """(5, joints): zero ticks, direction, radians per tick, lowest and highest tick,
+        for compiled code that repeats :meth:`to_ticks` and :meth:`to_rad` (a copy)."""
+        return np.array([self._zero, self._direction, self._rad_per_tick, self._lo, self._hi])

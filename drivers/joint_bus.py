@@ -8,6 +8,7 @@ import numpy as np
 
 from robot_ik.drivers.bus import ServoBus
 from robot_ik.drivers.calibration import ServoCalibration
+from robot_ik.drivers.control_tick import TickPlan
 from robot_ik.errors import InputError
 
 
@@ -28,6 +29,8 @@ class JointBus:
         self.calibration = calibration
         self._scale = calibration.tick_scale()
         self._ids = calibration.ids
+        self._tick: TickPlan | None = None  # made on the first write_read
+        self._tick_epoch = -1  # the bus's plan epoch it was made in
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -65,12 +68,31 @@ class JointBus:
         :attr:`joint_names` order, in one bus transaction
         (:meth:`ServoBus.sync_write_read_positions`).
 
+        On a bus with a compiled tick (:meth:`ServoBus.try_tick`) the whole tick is one
+        compiled call; anything it does not take (a goal out of range, an unusual
+        reply) goes the Python path below, with the same errors.
+
         Raises:
             InputError: wrong length.
             CommandOutOfRange: a value outside its range; nothing is sent.
         """
+        tick = self._tick
+        if self._tick_epoch != self.bus.plan_epoch:
+            tick = self._plan_tick()
+        if tick is not None:
+            out = self.bus.try_tick(tick, q)
+            if out is not None:
+                return out
         ticks = self.bus.sync_write_read_positions(self._goal_ticks(q, "write_read"), self._ids)
         return self._scale.to_rad([ticks[sid] for sid in self._ids])
+
+    def _plan_tick(self) -> TickPlan | None:
+        """The tick plan of :meth:`write_read` in this bus epoch (None: the bus has none)."""
+        self._tick_epoch = self.bus.plan_epoch
+        self._tick = self.bus.tick_plan(
+            "Goal_Position", "Present_Position", self._ids, scale=self._scale
+        )
+        return self._tick
 
     def _goal_ticks(self, q: np.ndarray, what: str) -> dict[int, int]:
         """``{id: ticks}`` of goal angles ``q`` [rad], every joint checked."""

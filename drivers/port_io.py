@@ -63,6 +63,8 @@ class WireTimedPortMixin:
     wire_free: float = 0.0
     #: When the last byte of the replies awaited by :meth:`exchange` is due [monotonic s].
     reply_due: float = 0.0
+    #: When the exchange armed last gives up waiting [monotonic s].
+    reply_deadline: float = 0.0
     #: When :meth:`exchange` last returned what came [monotonic s].
     reply_at: float = 0.0
     #: Whether unread input may be waiting: False only after an exchange read exactly
@@ -168,39 +170,79 @@ class WireTimedPortMixin:
         fd = self.descriptor()
         if fd is None:
             return None
-        if self._pending:
-            self._pending.clear()
-        if self.stray_input:
-            termios.tcflush(fd, termios.TCIFLUSH)
-        self.stray_input = True  # until this exchange has read exactly its reply
-        if self._min_read != min(255, reply_size):
-            self.set_min_read(reply_size)
+        self.prepare_exchange(reply_size)
         start = time.monotonic()
         try:
             sent = os.write(fd, request)  # all of it, unless the output buffer is full
         except BlockingIOError:
             sent = 0
+        self.wire_free = max(start, self.wire_free) + len(request) * self.tx_time_per_byte / 1000
+        self.request_sent(start, self.wire_free + reply_ms / 1000.0, margin_ms=margin_ms)
+        return self.finish_exchange(fd, request, sent, reply_size, reply_ms=reply_ms)
+
+    def prepare_exchange(self, reply_size: int) -> None:
+        """Before the request of an exchange awaiting ``reply_size`` bytes: bytes held
+        for the SDK dropped, unread input too while :attr:`stray_input`, ``VMIN`` at the
+        reply size; :attr:`stray_input` then stays True until the exchange has read
+        exactly its reply."""
+        if self._pending:
+            self._pending.clear()
+        fd = self.descriptor()
+        if self.stray_input and fd is not None:
+            termios.tcflush(fd, termios.TCIFLUSH)
+        self.stray_input = True
+        if self._min_read != min(255, reply_size):
+            self.set_min_read(reply_size)
+
+    @property
+    def min_read(self) -> int:
+        """The terminal's ``VMIN`` now (:meth:`set_min_read`)."""
+        return self._min_read
+
+    def request_sent(self, start: float, due: float, *, margin_ms: float) -> None:
+        """The request of an exchange went out at ``start`` [monotonic s], its replies'
+        last byte is due at ``due`` [monotonic s], the deadline ``margin_ms`` [ms] later
+        (also the SDK's packet timeout, should its parser get the bytes)."""
+        self.reply_due, self.reply_deadline = due, due + margin_ms / 1000.0
+        self.packet_start_time = start * 1000.0
+        self.packet_timeout = (due - start) * 1000.0 + margin_ms
+
+    def finish_exchange(
+        self,
+        fd: int,
+        request: bytes,
+        sent: int,
+        reply_size: int,
+        *,
+        reply_ms: float,
+        data: bytes | None = None,
+        read_at: float | None = None,
+    ) -> bytes | bytearray:
+        """The rest of :meth:`exchange` after ``sent`` bytes of ``request`` were written
+        (:meth:`request_sent` called): the rest written, then the wait and the reads.
+        ``data``: what a read already gave (at ``read_at`` [monotonic s]); None: wait
+        for it first. The compiled tick (:mod:`~robot_ik.drivers.tick_kernel`) hands
+        over here, so every failing system call is re-issued in Python, which raises
+        its typed error."""
         if sent != len(request):
+            sent = max(0, sent)
             sent += self._write_fd(fd, request[sent:])
-        byte_s = self.tx_time_per_byte / 1000.0
-        self.wire_free = max(start, self.wire_free) + len(request) * byte_s
-        due = self.reply_due = self.wire_free + reply_ms / 1000.0
-        self.packet_start_time, self.packet_timeout = start * 1000.0, (due - start) * 1000.0
-        self.packet_timeout += margin_ms
-        if sent != len(request):
-            return b""  # a request cut short gets no reply
-        deadline = due + margin_ms / 1000.0
-        if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
-            return b""
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            data = b""
+            if sent != len(request):
+                return b""  # a request cut short gets no reply
+        deadline = self.reply_deadline
+        if data is None:
+            if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
+                return b""
+            try:
+                data = os.read(fd, 4096)
+            except BlockingIOError:
+                data = b""
+            read_at = None
         if len(data) >= reply_size:  # the good path: one wake-up, one read
             # A reply complete before half its wire time was waiting before the
             # request (a late answer to an earlier one): flush before the next.
-            self.reply_at = now = time.monotonic()
-            early = now < due - reply_ms / 2000.0
+            self.reply_at = now = time.monotonic() if read_at is None else read_at
+            early = now < self.reply_due - reply_ms / 2000.0
             self.stray_input = early or len(data) != reply_size
             return data
         if not data:  # readable, yet nothing there

@@ -5,10 +5,32 @@ packets, :mod:`~robot_ik.drivers.sync_packets`, on the port's descriptor)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, ClassVar
 
+import numpy as np
+
 from robot_ik.drivers.bus import Plan, ServoBus
+from robot_ik.drivers.calibration import TickScale
+from robot_ik.drivers.control_tick import (
+    I_EXTRA,
+    I_NREAD,
+    I_SENT,
+    S_OK,
+    S_REFUSED,
+    S_SHORT,
+    S_STUFFING,
+    S_UNCLEAN,
+    S_WRITE_FAILED,
+    T_BYTE,
+    T_DUE,
+    T_MARGIN,
+    T_REPLY,
+    T_REPLY_AT,
+    T_START,
+    T_WIRE_FREE,
+    TickPlan,
+)
 from robot_ik.drivers.errors import BusError
 from robot_ik.drivers.sync_packets import (
     Replies,
@@ -16,7 +38,7 @@ from robot_ik.drivers.sync_packets import (
     SyncTemplates,
     SyncWriteTemplate,
 )
-from robot_ik.drivers.tables import Register
+from robot_ik.drivers.tables import Area, Register
 from robot_ik.errors import InputError
 
 
@@ -169,7 +191,14 @@ class SdkPortBus(ServoBus):
         if buf is None:  # no POSIX descriptor: the SDK's path makes this try
             self._stats["transactions"] -= not retry
             return None
-        parsed = reader.parse(buf)
+        return self._fast_outcome(plan, buf, retry=retry)
+
+    def _fast_outcome(self, plan: Plan, buf: bytes | bytearray, *, retry: bool) -> dict[int, int]:
+        """The values of the Sync Read of ``plan`` from the bytes ``buf`` an exchange
+        returned (the template's parse, else the SDK's parser); the first try's reply
+        gives the reply timer its sample."""
+        port, ids = self._port, plan.ids
+        parsed = plan.fast.read.parse(buf)
         if parsed is None:
             out = self._unclean_replies(plan, buf)
             port.reply_at = time.monotonic()
@@ -195,6 +224,91 @@ class SdkPortBus(ServoBus):
             data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
         self._fast_read_answered(plan.ids, result == self.sdk.COMM_SUCCESS)
         return self._sync_read_values(plan, data, result, plan.read_what)
+
+    # -- the control loop's tick as one compiled call (tick_kernel) -------------
+    def tick_plan(
+        self,
+        write_register: str,
+        read_register: str,
+        ids: Iterable[int],
+        *,
+        scale: TickScale | None = None,
+    ) -> TickPlan | None:
+        wplan, rplan = self.plan(write_register, ids), self.plan(read_register, ids)
+        reg = wplan.register
+        if reg.access != "RW" or reg.area is not Area.RAM:
+            raise InputError(
+                f"register {write_register} cannot be sync written in a control loop: "
+                f"{'read-only' if reg.access != 'RW' else 'EEPROM'}; a writable RAM "
+                "register (Goal_Position, ...) can"
+            )
+        templates = (wplan.fast.write, rplan.fast.read)
+        return TickPlan(
+            self.protocol, reg, rplan.register, rplan.ids, templates=templates, scale=scale,
+            epoch=self.plan_epoch,
+        )  # fmt: skip
+
+    def try_tick(self, tick: TickPlan, goals: Sequence[float] | np.ndarray) -> np.ndarray | None:
+        port, margin = self._port, self.margin
+        if tick.epoch != self.plan_epoch or margin is None or len(goals) != len(tick.ids):
+            return None
+        fd = port.descriptor() if self._open and not self._needs_reopen else None
+        if fd is None or not self._fast_read_wanted(tick.ids):
+            return None
+        if port.stray_input or port.min_read != tick.min_read:
+            port.prepare_exchange(tick.reply_size)
+        times = tick.times
+        times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, margin
+        times[T_BYTE], times[T_REPLY] = port.tx_time_per_byte / 1000, self._reply_s(tick)
+        if tick.scale is None:
+            tick.ticks[:] = goals
+        else:
+            tick.q[:] = goals
+        status = tick.kernel(fd, *tick.args)
+        port.wire_free = times[T_WIRE_FREE]
+        if status != S_OK:
+            return self._tick_handed_over(tick, status, fd, margin)
+        port.reply_due, port.reply_at = times[T_DUE], times[T_REPLY_AT]
+        port.stray_input = tick.ints[I_EXTRA] != 0
+        self._stats["transactions"] += 1
+        self._fast_read_answered(tick.ids, True)
+        self.reply_timer.observe(times[T_REPLY_AT] - times[T_DUE])
+        return tick.present.copy() if tick.scale is None else tick.q_out.copy()
+
+    def _reply_s(self, tick: TickPlan) -> float:
+        """The wire time [s] of ``tick``'s replies and the servos' return delays."""
+        return tick.reply_size * 10.0 / self.baudrate + len(tick.ids) * self.return_delay
+
+    def _tick_handed_over(
+        self, tick: TickPlan, status: int, fd: int, margin: float
+    ) -> np.ndarray | None:
+        """The tick the kernel stopped with ``status``, on the Python path: from the
+        start if nothing was sent, else from where the kernel stopped (the failing
+        system call re-issued in Python, the bytes read handed on), retried as any."""
+        if status in (S_REFUSED, S_STUFFING):
+            return None  # nothing sent: the caller's Python path refuses or stuffs
+        port, times, ints = self._port, tick.times, tick.ints
+        self._stats["transactions"] += 1
+        port.request_sent(times[T_START], times[T_DUE], margin_ms=margin * 1000)
+        sent = 0 if status == S_WRITE_FAILED else int(ints[I_SENT])
+        got = status in (S_SHORT, S_UNCLEAN)
+        data = tick.reply[: ints[I_NREAD]].tobytes() if got else None
+        request, goals = tick.request(), tick.ticks.tolist()
+        wplan, rplan = self.plan(tick.write.name, tick.ids), self.plan(tick.read.name, tick.ids)
+
+        def first_try() -> dict[int, int]:
+            buf = port.finish_exchange(
+                fd, request, sent, tick.reply_size, reply_ms=times[T_REPLY] * 1000,
+                data=data, read_at=times[T_REPLY_AT] if got else None,
+            )  # fmt: skip
+            return self._fast_outcome(rplan, buf, retry=False)
+
+        wire = wplan.register.to_wire(goals)
+        out = self._write_read_plans(wplan, goals, wire, rplan, first_try=first_try)
+        present = [out[sid] for sid in tick.ids]
+        if tick.scale is None:
+            return np.array(present, dtype=np.int64)
+        return tick.scale.to_rad(present)
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
         """One Sync Write from the template: the values packed, one ``write``."""

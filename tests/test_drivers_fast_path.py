@@ -423,3 +423,227 @@ def test_the_flush_is_skipped_only_after_a_clean_exchange_on_the_wire(protocol: 
         assert port.stray_input
         assert bus.sync_write_read_positions(goals, IDS) == dict.fromkeys(IDS, 2048)
         assert not port.stray_input
+
+
+# -- the tick as one compiled call (tick_kernel) --------------------------------
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from robot_ik.drivers import tick_kernel  # noqa: E402
+from robot_ik.drivers.control_tick import S_DRY, TickPlan  # noqa: E402
+from robot_ik.drivers.sync_packets import SyncReadTemplate, SyncWriteTemplate  # noqa: E402
+
+
+def offline_plan(
+    protocol: str, ids: list[int]
+) -> tuple[TickPlan, SyncWriteTemplate, SyncReadTemplate]:
+    """A tick plan of Goal_Position / Present_Position on ``ids``, made without a bus."""
+    model = model_by_name(MODEL[protocol])
+    goal, present = model.register("Goal_Position"), model.register("Present_Position")
+    writer = SyncWriteTemplate(protocol, goal.address, goal.size, ids, code=goal.wire_code)
+    reader = SyncReadTemplate(protocol, present.address, present.size, ids, code=present.wire_code)
+    plan = TickPlan(protocol, goal, present, ids, templates=(writer, reader), scale=None, epoch=0)
+    return plan, writer, reader
+
+
+chains = st.lists(st.integers(0, 252), min_size=1, max_size=8, unique=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(protocol=st.sampled_from(["feetech", "dynamixel"]), ids=chains, data=st.data())
+def test_the_compiled_packets_and_parse_equal_the_python_ones(
+    protocol: str, ids: list[int], data: st.DataObject
+) -> None:
+    """Byte for byte: the kernel's Sync Write + Sync Read request is the templates' (the
+    SDK's bytes, tests/test_drivers_sync_packets.py), and its parse of a clean reply
+    gives the values the template's parse and ``Register.from_wire`` give."""
+    plan, writer, reader = offline_plan(protocol, ids)
+    goal = model_by_name(MODEL[protocol]).register("Goal_Position")
+    lo, hi = goal.value_range
+    goals = data.draw(st.lists(st.integers(lo, hi), min_size=len(ids), max_size=len(ids)))
+    plan.ticks[:] = goals
+    packet = writer.packet(goal.to_wire(goals))
+    status = plan.kernel(-1, *plan.args)
+    if b"\xff\xff\xfd" in packet[7:-2] and protocol == "dynamixel":
+        assert status == tick_kernel.S_STUFFING  # the Python path stuffs it
+    else:
+        assert status == S_DRY and plan.request() == packet + reader.request
+    present = model_by_name(MODEL[protocol]).register("Present_Position")
+    lo, hi = present.value_range
+    values = data.draw(st.lists(st.integers(lo, hi), min_size=len(ids), max_size=len(ids)))
+    reply = clean_reply(protocol, dict(zip(ids, values, strict=True)))
+    ints, _, _, buf, expect, table, _, out = plan.args[:8]
+    buf[: len(reply)] = np.frombuffer(reply, np.uint8)
+    assert tick_kernel._clean(ints, buf, expect, table)
+    tick_kernel._unpack(ints, buf, out)
+    parsed = reader.parse(reply)
+    assert parsed is not None
+    assert out.tolist() == present.from_wire(parsed[1]) == values
+
+
+@settings(max_examples=60, deadline=None)
+@given(protocol=st.sampled_from(["feetech", "dynamixel"]), flip=st.integers(0, 10_000))
+def test_the_compiled_parse_refuses_every_changed_byte(protocol: str, flip: int) -> None:
+    """Any one byte of a clean reply changed (header, ID, length, status, value or
+    checksum) is not a clean reply to the kernel either: the Python path gets it."""
+    plan, _, reader = offline_plan(protocol, IDS)
+    reply = bytearray(clean_reply(protocol, VALUES))
+    at = flip % len(reply)
+    reply[at] ^= 1 + flip % 255
+    ints, _, _, buf, expect, table = plan.args[:6]
+    buf[: len(reply)] = np.frombuffer(bytes(reply), np.uint8)
+    assert not tick_kernel._clean(ints, buf, expect, table)
+    assert reader.parse(bytes(reply)) is None or reader.parse(bytes(reply))[0] != (0,) * 6
+
+
+def arm_plan(bus: ServoBus) -> TickPlan:
+    plan = bus.tick_plan("Goal_Position", "Present_Position", IDS)
+    assert plan is not None
+    return plan
+
+
+def goal_array() -> np.ndarray:
+    return np.array([GOALS[sid] for sid in IDS], dtype=np.int64)
+
+
+def test_the_compiled_tick_takes_a_clean_chain(protocol: str, run: Run) -> None:
+    bus, chain = run([clean_reply(protocol, VALUES)] * 2)
+    plan = arm_plan(bus)
+    out = bus.try_tick(plan, goal_array())
+    assert out is not None and out.tolist() == [VALUES[sid] for sid in IDS]
+    assert bus.tick(plan, goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    assert chain.requests == [0x83, read_instruction(protocol)] * 2
+    assert chain.params[0] == goal_params(protocol, GOALS)
+    assert bus.stats.transactions == 2 and bus.stats.retries == 0
+    assert bus.reply_timer.samples == 2
+
+
+def test_the_compiled_tick_hands_noise_to_the_python_path(protocol: str, run: Run) -> None:
+    reply = clean_reply(protocol, VALUES)
+    noise = bytes(random.Random(11).randrange(256) for _ in reply)
+    bus, chain = run([noise, reply])
+    assert bus.tick(arm_plan(bus), goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    assert chain.requests == [0x83, read_instruction(protocol)] * 2  # retried whole
+    assert bus.stats.retries == 1 and bus.reply_timer.samples == 0  # Karn's rule
+
+
+def test_the_compiled_tick_bad_checksums_raise_corrupt(protocol: str, run: Run) -> None:
+    bad = bytearray(clean_reply(protocol, VALUES))
+    bad[-1] ^= 0xFF
+    bus, _ = run([bytes(bad)] * 3)
+    with pytest.raises(BusCorruptPacket, match=r"sync read 'Present_Position'.*after 3 tries"):
+        bus.tick(arm_plan(bus), goal_array())
+    assert bus.stats.corrupt == 3 and bus.stats.transactions == 3
+
+
+def test_the_compiled_tick_completes_a_cut_off_reply_or_retries(protocol: str, run: Run) -> None:
+    reply = clean_reply(protocol, VALUES)
+    bus, _ = run([reply[:-3], reply])
+    assert bus.tick(arm_plan(bus), goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    assert bus.stats.retries == 1 and bus.stats.timeouts + bus.stats.corrupt == 1
+
+
+def test_the_compiled_tick_silence_raises_timeout(protocol: str, run: Run) -> None:
+    bus, chain = run([None] * 3)
+    with pytest.raises(BusTimeout, match=r"'Present_Position'.*after 3 tries"):
+        bus.tick(arm_plan(bus), goal_array())
+    assert bus.stats.timeouts == 3
+    assert chain.requests == [0x83, read_instruction(protocol)] * 3
+
+
+def test_the_compiled_tick_gives_extra_bytes_to_the_sdks_parser(protocol: str, run: Run) -> None:
+    bus, _ = run([clean_reply(protocol, VALUES) + b"\x00\x01"] * 2)
+    plan = arm_plan(bus)
+    assert bus.tick(plan, goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    assert bus.stats.retries == 0
+    assert bus._port.stray_input  # type: ignore[attr-defined]  # the next tick flushes
+
+
+@pytest.mark.parametrize("protocol", ["feetech"])
+def test_the_compiled_tick_never_drops_a_status_error(protocol: str, run: Run) -> None:
+    bus, _ = run([clean_reply(protocol, VALUES, {2: 0x08})])
+    with pytest.raises(ServoHardwareError, match=r"servo 2 reports hardware error 0x08"):
+        bus.tick(arm_plan(bus), goal_array())
+
+
+def test_the_compiled_tick_port_vanishing_is_a_disconnect(protocol: str, run: Run) -> None:
+    bus, chain = run([VANISH])
+    with pytest.raises(BusDisconnected, match="after 3 tries"):
+        bus.tick(arm_plan(bus), goal_array())
+    assert chain.requests == [0x83, read_instruction(protocol)]
+
+
+def test_the_compiled_tick_refuses_bad_goals_before_sending(protocol: str, run: Run) -> None:
+    bus, chain = run([clean_reply(protocol, VALUES)])
+    plan = arm_plan(bus)
+    bad = goal_array()
+    bad[3] = 2**40
+    assert bus.try_tick(plan, bad) is None  # nothing sent: the Python path refuses
+    with pytest.raises(InputError, match="Goal_Position"):
+        bus.tick(plan, bad)
+    with pytest.raises(InputError, match="needs 6 goals"):
+        bus.tick(plan, goal_array()[:3])
+    assert chain.requests == []
+    assert bus.stats.transactions == 0
+
+
+@pytest.mark.parametrize("protocol", ["feetech"])  # so101's servos
+def test_joint_bus_compiled_tick_refuses_out_of_range_and_nan(protocol: str, run: Run) -> None:
+    """``JointBus.write_read`` runs the compiled tick in radians: a joint outside its
+    calibrated range or NaN is refused (CommandOutOfRange) with nothing on the wire,
+    and the radians read back are the calibration's own conversion."""
+    smap = load_servo_map(models.servo_map_path("so101", must_exist=True))
+    cal = ServoCalibration.from_servo_map(smap)
+    reply = clean_reply("feetech", {sid: 2000 + sid for sid in cal.ids})
+    bus, chain = run([reply])
+    arm = JointBus(bus, cal)
+    scale = cal.tick_scale()
+    for bad in (100.0, float("nan")):
+        q = np.zeros(len(arm.joint_names))
+        q[2] = bad
+        with pytest.raises(CommandOutOfRange):
+            arm.write_read(q)
+    assert chain.requests == []
+    q = np.linspace(-0.2, 0.2, len(arm.joint_names))
+    present = arm.write_read(q)
+    np.testing.assert_array_equal(present, scale.to_rad([2000 + sid for sid in cal.ids]))
+    ticks = scale.to_ticks(q)
+    assert chain.params[0] == goal_params("feetech", dict(zip(cal.ids, ticks, strict=True)))
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_the_compiled_radians_equal_the_tick_scale(data: st.DataObject) -> None:
+    """The kernel's radians -> ticks (and refusal) and ticks -> radians are
+    ``TickScale.to_ticks`` / ``to_rad`` to the bit."""
+    smap = load_servo_map(models.servo_map_path("so101", must_exist=True))
+    scale = ServoCalibration.from_servo_map(smap).tick_scale()
+    rows = scale.rows()
+    n = rows.shape[1]
+    q = np.array(data.draw(st.lists(st.floats(-4.0, 4.0), min_size=n, max_size=n)))
+    ticks = np.zeros(n, dtype=np.int64)
+    ok = tick_kernel._ticks_of_rad(q, rows, ticks)
+    try:
+        expected = scale.to_ticks(q)
+    except CommandOutOfRange:
+        assert not ok
+    else:
+        assert ok and ticks.tolist() == expected
+        back = (ticks - rows[0]) * rows[1] * rows[2]
+        np.testing.assert_array_equal(back, scale.to_rad(expected))
+
+
+def test_importing_the_drivers_does_not_import_numba() -> None:
+    """The compiled tick is imported (and compiled or loaded) on the first tick plan only:
+    ``import robot_ik.drivers`` and the emulator stay free of numba."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, robot_ik.drivers, robot_ik.drivers.sim.emulator, "
+        "robot_ik.drivers.feetech, robot_ik.drivers.dynamixel, robot_ik.drivers.joint_bus; "
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
