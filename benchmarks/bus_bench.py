@@ -1,11 +1,13 @@
 """Control-loop rate of a 6-servo arm on the wire-timed emulator, beside the wire limit.
 
 One loop = sync write of 6 goals + sync read of 6 present positions, at
-1 Mbaud with return delay 0, through the vendor SDKs (DynamixelBus with Fast
-Sync Read; FeetechBus). The loop is measured as one call,
-``sync_write_read_positions`` (both packets in one ``write``, one wait for the
-replies: what ``JointBus.write_read`` and the teleoperation loop's read ticks
-use), and as two calls, ``sync_write_positions`` then ``sync_read_positions``.
+1 Mbaud with return delay 0 (DynamixelBus with Fast Sync Read; FeetechBus). The
+loop is measured as the teleoperation loop's call, ``JointBus.write_read(q)``
+(radians, checked against the calibration of so101 / koch; one compiled call,
+:mod:`robot_ik.drivers.tick_kernel`: the headline figures), as the same in ticks
+(``bus.tick(plan, goals)``, int64 arrays), as the dict-of-ticks call
+``sync_write_read_positions`` (both packets in one ``write``, one wait, in Python)
+and as two calls, ``sync_write_positions`` then ``sync_read_positions``.
 The emulator runs in its own process and paces every reply at 10 bits a byte.
 Reported per protocol:
 
@@ -17,12 +19,14 @@ Reported per protocol:
   emulator is another process, not counted: its own CPU per loop (from
   ``/proc/PID/stat``) is reported beside it;
 * where this bus's CPU goes, per loop: the I/O floor (the same system calls with
-  the same packets, made by a bare loop on the port: one ``write`` of both
+  the same packets, made by a bare Python loop on the port: one ``write`` of both
   packets, or two, then ``select`` and ``read``; its waits and wake-ups
-  included), the packet code (the
-  templates' packing, checks and parsing, timed warm in a tight loop), and the
-  rest (the bus's own Python, retry and timer bookkeeping included, run with
-  caches cold after each wake-up);
+  included), with a 5 ms ``select`` timeout and with the timeout at the bus's
+  own deadline (wire time + learned margin); the compiled kernel alone in a bare
+  loop; for the teleoperation call, the Python around the kernel (the rest); for
+  the Python calls, the packet code (the templates' packing, checks and parsing,
+  timed warm in a tight loop) and the rest (the bus's own Python, retry and
+  timer bookkeeping included);
 * the turnaround: the median loop time past the wire time (emulator and pty
   latency both ways plus the client's own time between a reply's last byte and
   the next request), for this bus and rustypot;
@@ -64,24 +68,31 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import serial
 
 from robot_ik.drivers.bus import ServoBus
+from robot_ik.drivers.calibration import ServoCalibration
+from robot_ik.drivers.control_tick import I_SAMPLES, S_OK, T_BYTE, T_MARGIN, T_REPLY, T_WIRE_FREE
 from robot_ik.drivers.dynamixel import DynamixelBus
 from robot_ik.drivers.errors import BusError
 from robot_ik.drivers.feetech import FeetechBus
+from robot_ik.drivers.joint_bus import JointBus
+from robot_ik.drivers.servo_map import load_servo_map
 from robot_ik.drivers.sim import sts_codec
 from robot_ik.drivers.sim.dxl_codec import encode_fast_sync_status
 from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
 from robot_ik.drivers.sync_packets import SyncReadTemplate, SyncWriteTemplate
 from robot_ik.drivers.tables import Register, model_by_name
+from robot_ik.models import servo_map_path
 
 IDS = [1, 2, 3, 4, 5, 6]
 BAUD = 1_000_000
 SETUPS: dict[str, dict[str, Any]] = {
-    "feetech": {"bus": FeetechBus, "model": "STS3215", "kwargs": {}},
-    "dynamixel": {"bus": DynamixelBus, "model": "XL330-M288", "kwargs": {"fast_sync_read": True}},
-}
+    "feetech": {"bus": FeetechBus, "model": "STS3215", "kwargs": {}, "robot": "so101"},
+    "dynamixel": {"bus": DynamixelBus, "model": "XL330-M288", "kwargs": {"fast_sync_read": True},
+                  "robot": "koch"},
+}  # fmt: skip
 
 
 def wire_bytes(protocol: str, n: int = 6) -> dict[str, int]:
@@ -143,6 +154,61 @@ def loop_once(bus: ServoBus, k: int) -> None:
 def loop_write_read(bus: ServoBus, k: int) -> None:
     """The loop as one call (both packets in one write, one wait for the replies)."""
     bus.sync_write_read_positions({i: 2048 + (k % 50) for i in IDS}, IDS)
+
+
+def joint_loop(protocol: str, bus: ServoBus) -> Callable[[ServoBus, int], None]:
+    """The teleoperation loop's call: ``JointBus.write_read(q)`` (radians, calibration
+    checked; the compiled tick), on the robot's calibration from its servo map (ids 1-6;
+    Goal/Present_Position are at the same addresses on every servo model here)."""
+    smap = load_servo_map(servo_map_path(SETUPS[protocol]["robot"], must_exist=True))
+    arm = JointBus(bus, ServoCalibration.from_servo_map(smap))
+    assert list(arm.calibration.ids) == IDS
+    scale = arm.calibration.tick_scale()
+    lo, hi = scale.rows()[3:]
+    mid = (lo + hi) // 2  # the goals sweep 50 ticks about each range's middle
+    qs = [scale.to_rad(list(np.clip(mid + k - 25, lo, hi).astype(int))) for k in range(50)]
+
+    def loop(_: ServoBus, k: int) -> None:
+        arm.write_read(qs[k % 50])
+
+    return loop
+
+
+def tick_loop(bus: ServoBus) -> Callable[[ServoBus, int], None]:
+    """The loop as one compiled call in ticks: ``bus.tick(plan, goals)`` (int64 arrays)."""
+    plan = bus.tick_plan("Goal_Position", "Present_Position", IDS)
+    assert plan is not None
+    goals = [np.full(len(IDS), 2048 + k, dtype=np.int64) for k in range(50)]
+
+    def loop(_: ServoBus, k: int) -> None:
+        bus.tick(plan, goals[k % 50])
+
+    return loop
+
+
+def kernel_alone(bus: ServoBus, loops: int) -> dict[str, Any]:
+    """The compiled kernel called alone in a bare Python loop on the bus's port (its
+    system calls, wait and packet code, none of the bus's Python around it)."""
+    plan = bus.tick_plan("Goal_Position", "Present_Position", IDS)
+    assert plan is not None
+    fd, margin = bus._port.descriptor(), bus.margin  # type: ignore[attr-defined]
+    assert fd is not None and margin is not None
+    times = plan.times
+    times[T_BYTE], times[T_REPLY], times[T_MARGIN] = 1e-5, plan.reply_size * 1e-5, margin
+    plan.ticks[:] = 2048
+    kernel, args = plan.kernel, plan.args
+
+    def once() -> bool:
+        times[T_WIRE_FREE] = 0.0
+        plan.ints[I_SAMPLES] = 0  # the samples dropped (the bus's reply timer takes them)
+        return bool(kernel(fd, *args) == S_OK)
+
+    failed = sum(not once() for _ in range(100))  # warm up
+    cpu0, t0 = cpu_times(), time.perf_counter()
+    failed += sum(not once() for _ in range(loops))
+    wall = time.perf_counter() - t0
+    return {"rate_hz": loops / wall, **cpu_figures(cpu0, wall, loops), "failed_loops": failed,
+            "margin_ms": margin * 1e3}  # fmt: skip
 
 
 def raw_sdk(protocol: str, path: str, sim: SimBus, loops: int) -> dict[str, Any]:
@@ -244,11 +310,16 @@ def loop_templates(protocol: str) -> tuple[Register, SyncWriteTemplate, SyncRead
     return goal, write, read
 
 
-def io_floor(protocol: str, path: str, loops: int, *, combined: bool) -> dict[str, Any]:
+def io_floor(
+    protocol: str, path: str, loops: int, *, combined: bool, wait_s: float = 0.005
+) -> dict[str, Any]:
     """The loop's system calls alone, from a bare loop on the port: the bus's packets
     (made once), ``write`` (both packets at once when ``combined``, else the Sync
-    Write and then the Sync Read), ``select`` (VMIN at the reply size) and ``read``,
-    nothing else: what any client of this I/O pattern pays."""
+    Write and then the Sync Read), ``select`` (VMIN at the reply size, timeout
+    ``wait_s`` [s]) and ``read``, nothing else: what any client of this I/O pattern
+    pays. The default 5 ms timeout is no usable deadline (a dropped reply would cost
+    the loop 5 ms); on the development VM a wait whose timeout is near costs more CPU,
+    so ``wait_s`` at the bus's own deadline is measured too."""
     _, write, read = loop_templates(protocol)
     packets = [write.packet([2048] * len(IDS)), read.request]
     if combined:
@@ -263,7 +334,7 @@ def io_floor(protocol: str, path: str, loops: int, *, combined: bool) -> dict[st
             for packet in packets:
                 os.write(fd, packet)
             got = b""
-            while len(got) < read.reply_size and select.select([fd], [], [], 0.005)[0]:
+            while len(got) < read.reply_size and select.select([fd], [], [], wait_s)[0]:
                 got += os.read(fd, 4096)
             return len(got) == read.reply_size
 
@@ -364,7 +435,9 @@ def steady_loop(
     }  # fmt: skip
 
 
-def after_drops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, Any]:
+def after_drops(
+    bus: ServoBus, sim: SimBus, per_loop: int, loop: Callable[[ServoBus, int], None]
+) -> dict[str, Any]:
     """Loop time after a dropped reply: one reply in every 10th loop dropped."""
     sim.set_faults(f"drop:every={10 * per_loop}")
     after_drop = []
@@ -372,7 +445,7 @@ def after_drops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, Any]:
         r0 = bus.stats.retries
         a = time.perf_counter()
         try:
-            loop_write_read(bus, k)
+            loop(bus, k)
         except BusError:
             pass
         dt = time.perf_counter() - a
@@ -388,7 +461,9 @@ def after_drops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, Any]:
     }
 
 
-def lost_loops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, int]:
+def lost_loops(
+    bus: ServoBus, sim: SimBus, per_loop: int, loop: Callable[[ServoBus, int], None]
+) -> dict[str, int]:
     """Loops lost in 200 with one reply in five loops dropped, without and with retries."""
     sim.set_faults(f"drop:every={5 * per_loop}")
     lost = {}
@@ -398,7 +473,7 @@ def lost_loops(bus: ServoBus, sim: SimBus, per_loop: int) -> dict[str, int]:
         failures = 0
         for k in range(200):
             try:
-                loop_write_read(bus, k)
+                loop(bus, k)
             except BusError:
                 failures += 1
         bus.retry_policy = saved
@@ -439,24 +514,42 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
         with bus:
             bus.scan(IDS)
             bus.set_torque(IDS, True)
-            out.update(steady_loop(bus, loops, loop=loop_write_read, emulator=sim.pid))
+            teleop = joint_loop(protocol, bus)
+            out.update(steady_loop(bus, loops, loop=teleop, emulator=sim.pid))
+            out["ticks_array"] = steady_loop(bus, loops, loop=tick_loop(bus), emulator=sim.pid)
+            out["dict_one_call"] = steady_loop(bus, loops, loop=loop_write_read, emulator=sim.pid)
             out["separate_calls"] = steady_loop(bus, loops, loop=loop_once, emulator=sim.pid)
+            out["kernel_alone"] = kernel_alone(bus, loops)
+            deadline_s = wire_limit_s + bus.reply_timer.margin
             out["ratio_to_wire_limit"] = out["rate_hz"] / out["wire_limit_hz"]
-            out["dropped_reply_loop_ms"] = after_drops(bus, sim, per_loop)
-            out["lost_loops_of_200_drop_1_in_5"] = lost_loops(bus, sim, per_loop)
+            out["dropped_reply_loop_ms"] = after_drops(bus, sim, per_loop, teleop)
+            out["lost_loops_of_200_drop_1_in_5"] = lost_loops(bus, sim, per_loop, teleop)
             out["sdk_default_timeout_dropped_reply_ms"] = sdk_timeout_drop(bus, sim)
         out["plain_sdk"] = raw_sdk(protocol, sim.path, sim, loops // 2)
         out["rustypot"] = rustypot_loop(protocol, sim.path, loops)
         out["io_floor"] = io_floor(protocol, sim.path, loops, combined=True)
+        out["io_floor_at_deadline"] = io_floor(
+            protocol, sim.path, loops, combined=True, wait_s=deadline_s
+        )
+        out["io_floor_at_deadline"]["wait_ms"] = deadline_s * 1e3
         out["separate_calls"]["io_floor"] = io_floor(protocol, sim.path, loops, combined=False)
-    out["cpu_breakdown_us_per_loop"] = cpu_breakdown(out, out["io_floor"], protocol)
-    sep = out["separate_calls"]
-    sep["cpu_breakdown_us_per_loop"] = cpu_breakdown(sep, sep["io_floor"], protocol)
+    out["cpu_breakdown_us_per_loop"] = {
+        "total": out["client_cpu_us_per_loop"],
+        "io_floor_5ms_timeout": out["io_floor"]["client_cpu_us_per_loop"],
+        "io_floor_timeout_at_the_deadline": out["io_floor_at_deadline"]["client_cpu_us_per_loop"],
+        "compiled_kernel_alone": out["kernel_alone"]["client_cpu_us_per_loop"],
+        "python_around_the_kernel": out["client_cpu_us_per_loop"]
+        - out["kernel_alone"]["client_cpu_us_per_loop"],
+    }
+    for name in ("dict_one_call", "separate_calls"):
+        figures = out[name]
+        floor = out["io_floor"] if name == "dict_one_call" else figures["io_floor"]
+        figures["cpu_breakdown_us_per_loop"] = cpu_breakdown(figures, floor, protocol)
     out["turnaround_us_p50"] = 1e3 * (out["p50_ms"] - out["wire_limit_ms"])
     out["fresh_starts"] = fresh_starts(protocol, 10)
     rust = out["rustypot"]
     if rust is not None:
-        for figures in (out, sep):
+        for figures in (out, out["ticks_array"], out["dict_one_call"], out["separate_calls"]):
             figures["cpu_per_loop_vs_rustypot"] = (
                 figures["client_cpu_us_per_loop"] / rust["client_cpu_us_per_loop"]
             )
@@ -495,14 +588,23 @@ def report(run: dict[str, Any]) -> None:
         print(
             f"{'CPU parts':>9}: {parts} us/loop; I/O floor alone {r['io_floor']['rate_hz']:.0f} Hz"
         )
-        sep = r["separate_calls"]
-        parts = ", ".join(f"{k} {v:.0f}" for k, v in sep["cpu_breakdown_us_per_loop"].items())
-        print(f"{'2 calls':>9}: {sep['rate_hz']:7.0f} Hz, CPU {cpu_text(sep)}, "
-              f"{sep['context_switches_per_loop']:.1f} switches/loop, retries "
-              f"{sep['retries_during_run']}; {parts} us/loop")  # fmt: skip
+        for name, label in (("ticks_array", "ticks"), ("dict_one_call", "dict"),
+                            ("separate_calls", "2 calls")):  # fmt: skip
+            f = r[name]
+            split = f.get("cpu_breakdown_us_per_loop", {})
+            parts = "".join(f", {k} {v:.0f}" for k, v in split.items())
+            print(f"{label:>9}: {f['rate_hz']:7.0f} Hz, CPU {cpu_text(f)}, "
+                  f"{f['context_switches_per_loop']:.1f} switches/loop, retries "
+                  f"{f['retries_during_run']}{parts}")  # fmt: skip
+        kern = r["kernel_alone"]
+        print(f"{'kernel':>9}: alone in a bare loop {kern['rate_hz']:7.0f} Hz, "
+              f"CPU {cpu_text(kern)}; "
+              f"I/O floor at the deadline ({r['io_floor_at_deadline']['wait_ms']:.1f} ms) "
+              f"{cpu_text(r['io_floor_at_deadline'])}")  # fmt: skip
         print(
-            f"{'emulator':>9}: {r['emulator_cpu_us_per_loop']:.0f} us/loop (one call), "
-            f"{sep['emulator_cpu_us_per_loop']:.0f} (two calls), not in the client's"
+            f"{'emulator':>9}: {r['emulator_cpu_us_per_loop']:.0f} us/loop (teleop call), "
+            f"{r['separate_calls']['emulator_cpu_us_per_loop']:.0f} (two calls), "
+            "not in the client's"
         )
         raw = r["plain_sdk"]
         print(f"{'plain SDK':>9}: {raw['rate_hz']:7.0f} Hz, p99 {raw['p99_ms']:.2f} ms, "

@@ -17,6 +17,7 @@ any transaction of it starts.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,6 +39,7 @@ S_WRITE_SHORT = 5  #: ``write`` took ``ints[I_SENT]`` bytes of fewer
 S_WAIT_ENDED = 6  #: ``ppoll`` timed out or failed (-1), or ``read`` gave nothing
 S_SHORT = 7  #: ``ints[I_NREAD]`` bytes in ``reply``, fewer than the reply
 S_UNCLEAN = 8  #: ``ints[I_NREAD]`` bytes in ``reply``, not a healthy chain's reply
+S_NOTE = 9  #: as S_OK, and bookkeeping due: the samples are full, or the reply early or long
 
 # ints: the plan's integers (inputs), then the kernel's outputs.
 I_PROTOCOL = 0  # 0 Feetech, 1 Dynamixel
@@ -60,7 +62,9 @@ I_RADIANS = 16  # 1: goals are ``q`` [rad], positions go to ``q_out`` [rad] too
 I_SENT = 17  # out: bytes written
 I_NREAD = 18  # out: bytes read
 I_EXTRA = 19  # out: 1 when the reply was early or longer than expected
-N_INTS = 20
+I_TIMER = 20  # the deadline's timer descriptor (-1: none)
+I_SAMPLES = 21  # out: reply-timer samples in ``times[T_SAMPLES:]`` not taken yet
+N_INTS = 22
 
 # times [s]: inputs, then outputs (monotonic clock).
 T_WIRE_FREE = 0  # in: when the bus's earlier packets have left the wire; out: these
@@ -70,7 +74,9 @@ T_MARGIN = 3  # in: the learned margin past the replies' due time
 T_START = 4  # out: just before the write
 T_DUE = 5  # out: when the replies' last byte is due
 T_REPLY_AT = 6  # out: when the read returned
-N_TIMES = 7
+T_SAMPLES = 7  # out: the clean replies' lateness past their due time [s], in order
+N_SAMPLES = 8  # how many the kernel keeps before S_NOTE hands them over
+N_TIMES = T_SAMPLES + N_SAMPLES
 
 
 _ENCODINGS = {"unsigned": 0, "twos": 1, "sign_magnitude": 2}
@@ -122,6 +128,13 @@ class TickPlan:
         self.present = np.zeros(n, dtype=np.int64)
         self.q = np.zeros(n)
         self.q_out = np.zeros(n)
+        self.n = n
+        #: The kernel's goals and positions: [rad] with a scale, else [ticks].
+        self.goals: NDArray[Any] = self.ticks if scale is None else self.q
+        self.out: NDArray[Any] = self.present if scale is None else self.q_out
+        #: The port the plan is bound to for a bus's steady case, and its descriptor.
+        self.port: Any = None
+        self.fd = -1
         rows = scale.rows() if scale is not None else np.zeros((5, n))
         self.args: tuple[Any, ...] = (
             self.ints,
@@ -138,6 +151,13 @@ class TickPlan:
         )
         self.kernel = tick_kernel.control_tick
         self.kernel(-1, *self.args)  # compiled (or loaded) now, not inside a transaction
+        self.ints[I_TIMER] = tick_kernel.open_timer()
+        self._closer = weakref.finalize(self, tick_kernel.close_timer, int(self.ints[I_TIMER]))
+
+    def close(self) -> None:
+        """Close the plan's timer descriptor (also done when the plan is collected)."""
+        self._closer()
+        self.ints[I_TIMER] = -1
 
     @staticmethod
     def _ints(protocol: str, write: Register, read: Register, n: int, wlen: int) -> NDArray[Any]:

@@ -116,6 +116,9 @@ class DynamixelBus(SdkPortBus):
         if self.fast_sync_read is None and not (ok and not self._fast_strikes):
             self._learn_fast(frozenset(ids), True, ok)
 
+    def _fast_read_settled(self, ids: list[int]) -> bool:
+        return self.fast_sync_read is not None or not self._fast_strikes
+
     def _fallback_replies(self, plan: Plan) -> tuple[Replies, int]:
         return self._fast_replies(plan.register.size, plan.ids)
 

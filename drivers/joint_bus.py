@@ -77,10 +77,13 @@ class JointBus:
             CommandOutOfRange: a value outside its range; nothing is sent.
         """
         tick = self._tick
-        if self._tick_epoch != self.bus.plan_epoch:
-            tick = self._plan_tick()
         if tick is not None:
             out = self.bus.try_tick(tick, q)
+            if out is not None:
+                return out
+        if self._tick_epoch != self.bus.plan_epoch:  # the first tick, or plans started over
+            tick = self._plan_tick()
+            out = None if tick is None else self.bus.try_tick(tick, q)
             if out is not None:
                 return out
         ticks = self.bus.sync_write_read_positions(self._goal_ticks(q, "write_read"), self._ids)

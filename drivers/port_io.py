@@ -72,7 +72,8 @@ class WireTimedPortMixin:
     #: skips its ``tcflush``).
     stray_input: bool = True
     _pending: bytearray | None = None  # bytes read from the port, not yet asked for
-    _min_read: int = 0  # the port's VMIN now (pyserial opens it with 0)
+    #: The terminal's ``VMIN`` now (pyserial opens it with 0; :meth:`set_min_read`).
+    min_read: int = 0
     ser: Any
     packet_start_time: float
     packet_timeout: float
@@ -122,12 +123,12 @@ class WireTimedPortMixin:
         """
         count = min(255, count)
         fd = self.descriptor()
-        if count == self._min_read or fd is None:
+        if count == self.min_read or fd is None:
             return
         attrs = termios.tcgetattr(fd)
         attrs[6][termios.VMIN], attrs[6][termios.VTIME] = count, 0
         termios.tcsetattr(fd, termios.TCSANOW, attrs)
-        self._min_read = count
+        self.min_read = count
 
     def exchange(
         self, request: bytes, reply_size: int, *, reply_ms: float, margin_ms: float
@@ -191,13 +192,8 @@ class WireTimedPortMixin:
         if self.stray_input and fd is not None:
             termios.tcflush(fd, termios.TCIFLUSH)
         self.stray_input = True
-        if self._min_read != min(255, reply_size):
+        if self.min_read != min(255, reply_size):
             self.set_min_read(reply_size)
-
-    @property
-    def min_read(self) -> int:
-        """The terminal's ``VMIN`` now (:meth:`set_min_read`)."""
-        return self._min_read
 
     def request_sent(self, start: float, due: float, *, margin_ms: float) -> None:
         """The request of an exchange went out at ``start`` [monotonic s], its replies'

@@ -15,7 +15,9 @@ from robot_ik.drivers.calibration import TickScale
 from robot_ik.drivers.control_tick import (
     I_EXTRA,
     I_NREAD,
+    I_SAMPLES,
     I_SENT,
+    S_NOTE,
     S_OK,
     S_REFUSED,
     S_SHORT,
@@ -27,6 +29,7 @@ from robot_ik.drivers.control_tick import (
     T_MARGIN,
     T_REPLY,
     T_REPLY_AT,
+    T_SAMPLES,
     T_START,
     T_WIRE_FREE,
     TickPlan,
@@ -68,8 +71,10 @@ class SdkPortBus(ServoBus):
         self._port = port
 
     def _sdk_close(self) -> None:
-        if self._port is not None and self._port.is_open:
-            self._port.closePort()
+        if self._port is not None:
+            self._port.stray_input = True  # no tick takes its steady case on it again
+            if self._port.is_open:
+                self._port.closePort()
 
     @property
     def _p(self) -> Any:
@@ -249,31 +254,82 @@ class SdkPortBus(ServoBus):
         )  # fmt: skip
 
     def try_tick(self, tick: TickPlan, goals: Sequence[float] | np.ndarray) -> np.ndarray | None:
+        port = self._port  # the steady case first: the fewest bytecodes after the wait
+        if (
+            tick.port is not port
+            or port.stray_input
+            or port.min_read != tick.min_read
+            or tick.epoch != self._plan_epoch
+            or self.timeout_margin != "auto"
+            or len(goals) != tick.n
+        ):
+            return self._tick_set_up(tick, goals)
+        times = tick.times
+        times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, self.reply_timer.margin
+        tick.goals[:] = goals
+        status = tick.kernel(tick.fd, *tick.args)
+        if status != S_OK:
+            return self._tick_noted(tick, status)
+        self._stats["transactions"] += 1
+        return tick.out.copy()
+
+    def _tick_set_up(
+        self, tick: TickPlan, goals: Sequence[float] | np.ndarray
+    ) -> np.ndarray | None:
+        """:meth:`try_tick` when its steady case does not hold (the first tick on a port,
+        any other transaction since, a fixed margin): every check, the port prepared
+        (input dropped, ``VMIN``), the tick run, and, when it went clean, the plan bound
+        to the port for the steady case."""
         port, margin = self._port, self.margin
-        if tick.epoch != self.plan_epoch or margin is None or len(goals) != len(tick.ids):
+        tick.port = None
+        if tick.epoch != self._plan_epoch or margin is None or len(goals) != tick.n:
             return None
-        fd = port.descriptor() if self._open and not self._needs_reopen else None
+        fd = (
+            port.descriptor()
+            if port is not None and self._open and not self._needs_reopen
+            else None
+        )
         if fd is None or not self._fast_read_wanted(tick.ids):
             return None
-        if port.stray_input or port.min_read != tick.min_read:
-            port.prepare_exchange(tick.reply_size)
+        port.prepare_exchange(tick.reply_size)
         times = tick.times
         times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, margin
         times[T_BYTE], times[T_REPLY] = port.tx_time_per_byte / 1000, self._reply_s(tick)
-        if tick.scale is None:
-            tick.ticks[:] = goals
-        else:
-            tick.q[:] = goals
+        tick.goals[:] = goals
+        tick.fd = fd
         status = tick.kernel(fd, *tick.args)
-        port.wire_free = times[T_WIRE_FREE]
+        if status in (S_OK, S_NOTE):
+            port.stray_input = False  # read exactly its reply (S_NOTE says if not)
+            self._fast_read_answered(tick.ids, True)
+            if self.timeout_margin == "auto" and self._fast_read_settled(tick.ids):
+                tick.port = port
         if status != S_OK:
-            return self._tick_handed_over(tick, status, fd, margin)
-        port.reply_due, port.reply_at = times[T_DUE], times[T_REPLY_AT]
-        port.stray_input = tick.ints[I_EXTRA] != 0
+            return self._tick_noted(tick, status)
         self._stats["transactions"] += 1
-        self._fast_read_answered(tick.ids, True)
-        self.reply_timer.observe(times[T_REPLY_AT] - times[T_DUE])
-        return tick.present.copy() if tick.scale is None else tick.q_out.copy()
+        return tick.out.copy()
+
+    def _fast_read_settled(self, ids: list[int]) -> bool:
+        """Whether a clean fast-path Sync Read of ``ids`` needs no bookkeeping after it
+        (:meth:`_fast_read_answered` does nothing), so ticks may skip it."""
+        return True
+
+    def _tick_noted(self, tick: TickPlan, status: int) -> np.ndarray | None:
+        """A tick the kernel ended with anything but ``S_OK``: its reply-timer samples
+        taken, in order (:data:`~robot_ik.drivers.control_tick.S_NOTE`: then the
+        positions), or the tick handed over to the Python path."""
+        ints, times, port = tick.ints, tick.times, self._port
+        observe = self.reply_timer.observe
+        for late in times[T_SAMPLES : T_SAMPLES + ints[I_SAMPLES]].tolist():
+            observe(late)
+        ints[I_SAMPLES] = 0
+        if status == S_NOTE:
+            self._stats["transactions"] += 1
+            if ints[I_EXTRA]:  # early or long: unread input may wait; the next one flushes
+                port.stray_input = True
+            return tick.out.copy()
+        tick.port = None
+        port.wire_free = times[T_WIRE_FREE]
+        return self._tick_handed_over(tick, status, tick.fd, times[T_MARGIN])
 
     def _reply_s(self, tick: TickPlan) -> float:
         """The wire time [s] of ``tick``'s replies and the servos' return delays."""

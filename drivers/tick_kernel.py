@@ -46,7 +46,9 @@ from robot_ik.drivers.control_tick import (
     I_RSIGN,
     I_RSIZE,
     I_RSTRIDE,
+    I_SAMPLES,
     I_SENT,
+    I_TIMER,
     I_TOTAL,
     I_WENC,
     I_WHI,
@@ -55,7 +57,9 @@ from robot_ik.drivers.control_tick import (
     I_WOFF,
     I_WSIGN,
     I_WSIZE,
+    N_SAMPLES,
     S_DRY,
+    S_NOTE,
     S_OK,
     S_REFUSED,
     S_SHORT,
@@ -69,6 +73,7 @@ from robot_ik.drivers.control_tick import (
     T_MARGIN,
     T_REPLY,
     T_REPLY_AT,
+    T_SAMPLES,
     T_START,
     T_WIRE_FREE,
 )
@@ -78,9 +83,16 @@ _read: Any = types.ExternalFunction("read", types.intp(types.intc, types.intp, t
 _ppoll: Any = types.ExternalFunction(
     "ppoll", types.intc(types.intp, types.uintp, types.intp, types.intp)
 )
+_timerfd_settime: Any = types.ExternalFunction(
+    "timerfd_settime", types.intc(types.intc, types.intc, types.intp, types.intp)
+)
+_timerfd_create: Any = types.ExternalFunction("timerfd_create", types.intc(types.intc, types.intc))
+_close: Any = types.ExternalFunction("close", types.intc(types.intc))
 _clock_gettime: Any = types.ExternalFunction("clock_gettime", types.intc(types.intc, types.intp))
 CLOCK_MONOTONIC = 1  # Linux; time.monotonic() reads the same clock
-POLLIN = 1
+POLLIN, POLLERR, POLLHUP = 0x1, 0x8, 0x10
+TFD_TIMER_ABSTIME = 1
+TFD_NONBLOCK_CLOEXEC = 0o4000 | 0o2000000
 
 
 @njit(cache=True)
@@ -178,19 +190,46 @@ def _unpack(ints: np.ndarray, reply: np.ndarray, present: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _await(fd: int, ints: np.ndarray, times: np.ndarray, reply: np.ndarray) -> int:
-    """Wait until the replies are in or the deadline passes, then read them once."""
-    ts = np.zeros(2, dtype=np.int64)
-    poll = np.array([fd, POLLIN], dtype=np.int32)  # struct pollfd: fd, events | revents << 16
-    left = max(0.0, times[T_DUE] + times[T_MARGIN] - _now(ts))
+def _readable(fd: int, timer: int, deadline: float) -> bool:
+    """Wait until ``fd`` is readable (or hung up) or ``deadline`` [monotonic s] passes.
+
+    The deadline is the timer descriptor ``timer`` (``timerfd``, armed on the absolute
+    deadline, disarmed after), ``ppoll`` waiting on both with a timeout 0.1 s later as a
+    safety net; without a timer (``timer < 0``) or if arming it fails, ``ppoll``'s own
+    timeout at the deadline. Measured on the development VM (Firecracker guest, 2 cores):
+    a ``ppoll`` whose own timeout is 1.5 ms away cost the client 110-130 us of CPU a
+    tick, the same wait with a timer descriptor 50-60 us, a timeout of 5 ms or more
+    (the deadline then too late for a dropped reply) 40-50 us either way.
+    """
+    ts = np.zeros(4, dtype=np.int64)
+    poll = np.array([fd, POLLIN, timer, POLLIN], dtype=np.int32)  # struct pollfd x 2
+    left = max(0.0, deadline - _now(ts))
+    armed = False
+    if timer >= 0 and left > 0:
+        ts[2] = np.int64(deadline)
+        ts[3] = np.int64((deadline - ts[2]) * 1e9)
+        ts[0] = ts[1] = 0  # it_interval: once
+        armed = _timerfd_settime(timer, TFD_TIMER_ABSTIME, ts.ctypes.data, 0) == 0
+        left += 0.1 if armed else 0.0
     ts[0] = np.int64(left)
     ts[1] = np.int64((left - ts[0]) * 1e9)
-    if _ppoll(poll.ctypes.data, 1, ts.ctypes.data, 0) <= 0:
+    ready = _ppoll(poll.ctypes.data, 2 if armed else 1, ts.ctypes.data, 0)
+    if armed:
+        ts[:] = 0
+        _timerfd_settime(timer, 0, ts.ctypes.data, 0)  # disarmed: it never fires late
+    return ready > 0 and (poll[1] >> 16) & (POLLIN | POLLERR | POLLHUP) != 0
+
+
+@njit(cache=True)
+def _await(fd: int, ints: np.ndarray, times: np.ndarray, reply: np.ndarray) -> int:
+    """Wait until the replies are in or the deadline passes, then read them once."""
+    if not _readable(fd, ints[I_TIMER], times[T_DUE] + times[T_MARGIN]):
         return S_WAIT_ENDED
     got = _read(fd, reply.ctypes.data, reply.size)
     if got <= 0:
         return S_WAIT_ENDED
     ints[I_NREAD] = got
+    ts = np.zeros(2, dtype=np.int64)
     now = times[T_REPLY_AT] = _now(ts)
     if got < ints[I_REPLY]:
         return S_SHORT
@@ -245,4 +284,22 @@ def control_tick(
     if ints[I_RADIANS]:
         for k in range(q_out.size):
             q_out[k] = (present[k] - scale[0, k]) * scale[1, k] * scale[2, k]
-    return S_OK
+    taken = ints[I_SAMPLES]
+    if taken < N_SAMPLES:  # else the caller has not taken the full batch: no sample
+        times[T_SAMPLES + taken] = times[T_REPLY_AT] - times[T_DUE]
+        ints[I_SAMPLES] = taken = taken + 1
+    return S_NOTE if ints[I_EXTRA] or taken >= N_SAMPLES else S_OK
+
+
+@njit(cache=True)
+def open_timer() -> int:
+    """A ``timerfd`` on the monotonic clock for :func:`control_tick`'s deadline (-1 if
+    the system has none: the wait then uses ``ppoll``'s own timeout)."""
+    return _timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK_CLOEXEC)
+
+
+@njit(cache=True)
+def close_timer(timer: int) -> None:
+    """Close a descriptor of :func:`open_timer`."""
+    if timer >= 0:
+        _close(timer)

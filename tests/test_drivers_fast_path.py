@@ -647,3 +647,31 @@ def test_importing_the_drivers_does_not_import_numba() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("protocol", ["feetech", "dynamixel"])
+def test_compiled_ticks_on_the_wire_hand_their_samples_over_in_batches(protocol: str) -> None:
+    """On the wire-timed emulator (replies no sooner than the wire allows) the ticks
+    take their steady case: no flush, the reply timer's samples handed over every
+    ``N_SAMPLES`` ticks, each tick one transaction; an SDK transaction in between
+    sends the next tick through the full set-up again, and it is still right."""
+    from robot_ik.drivers.control_tick import N_SAMPLES
+    from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
+
+    servos = tuple((i, MODEL[protocol], 2048.0) for i in IDS)
+    cfg = EmulatorConfig(protocol, servos, wire_timed=True, return_delay=0)
+    kwargs = {"fast_sync_read": True} if protocol == "dynamixel" else {}
+    with SimBus(cfg) as sim, BUSES[protocol](sim.path, return_delay=0.0, **kwargs) as bus:
+        port = bus._port  # type: ignore[attr-defined]
+        plan = arm_plan(bus)
+        goals = np.full(len(IDS), 2048, dtype=np.int64)
+        before = bus.reply_timer.samples
+        for k in range(N_SAMPLES + 1):
+            assert bus.tick(plan, goals).tolist() == [2048] * len(IDS)
+            assert plan.port is port and not port.stray_input, f"tick {k}"
+        assert bus.reply_timer.samples == before + N_SAMPLES
+        assert bus.stats.transactions == N_SAMPLES + 1 and bus.stats.retries == 0
+        assert bus.read_one("Present_Position", 3) == 2048  # through the SDK
+        assert port.stray_input and termios.tcgetattr(port.descriptor())[6][termios.VMIN] == 0
+        assert bus.tick(plan, goals).tolist() == [2048] * len(IDS)
+        assert plan.port is port and not port.stray_input
