@@ -64,7 +64,13 @@ I_NREAD = 18  # out: bytes read
 I_EXTRA = 19  # out: 1 when the reply was early or longer than expected
 I_TIMER = 20  # the deadline's timer descriptor (-1: none)
 I_SAMPLES = 21  # out: reply-timer samples in ``times[T_SAMPLES:]`` not taken yet
-N_INTS = 22
+I_SCRATCH = 22  # 8 slots the kernel's C calls use (timespecs, pollfds): no allocation
+# Where the other buffers start in the plan's three arrays (see TickPlan.arrays).
+I_AT_TABLE, I_AT_TICKS, I_AT_PRESENT = 30, 31, 32  # in the int64 array
+I_AT_SCALE, I_AT_Q, I_AT_Q_OUT = 33, 34, 35  # in the float64 array
+I_AT_REPLY, I_AT_EXPECT, I_AT_END = 36, 37, 38  # in the byte array
+N_INTS = 39
+REPLY_BUFFER = 4096  # bytes one read may take
 
 # times [s]: inputs, then outputs (monotonic clock).
 T_WIRE_FREE = 0  # in: when the bus's earlier packets have left the wire; out: these
@@ -97,7 +103,7 @@ class TickPlan:
 
     Attributes:
         args: the kernel's arguments after the descriptor, in order.
-        kernel: the compiled :func:`~robot_ik.drivers.tick_kernel.control_tick`.
+        kernel: the compiled :func:`~robot_ik.drivers.tick_kernel.run`.
     """
 
     def __init__(
@@ -117,39 +123,43 @@ class TickPlan:
         n = len(ids)
         self.protocol, self.write, self.read, self.ids = protocol, write, read, tuple(ids)
         self.scale, self.epoch, self.reader = scale, epoch, reader
-        self.packet = np.frombuffer(writer.packet([0] * n) + reader.request, np.uint8).copy()
+        packet = writer.packet([0] * n) + reader.request
         self.reply_size = reader.reply_size
         self.min_read = min(255, self.reply_size)  # the port's VMIN while it waits
-        self.ints = self._ints(protocol, write, read, n, len(self.packet) - len(reader.request))
-        self.ints[I_RADIANS], self.ints[I_TOTAL] = scale is not None, len(self.packet)
-        self.times = np.zeros(N_TIMES)
-        self.reply = np.zeros(4096, dtype=np.uint8)
-        self.ticks = np.zeros(n, dtype=np.int64)
-        self.present = np.zeros(n, dtype=np.int64)
-        self.q = np.zeros(n)
-        self.q_out = np.zeros(n)
         self.n = n
+        ints = self._ints(protocol, write, read, n, len(packet) - len(reader.request))
+        ints[I_RADIANS], ints[I_TOTAL] = scale is not None, len(packet)
+        rows = scale.rows() if scale is not None else np.zeros((5, n))
+        expect = _expected_reply(protocol, read.size, ids)
+        table = [dxl_codec.crc16(bytes((b,))) for b in range(256)]
+        # Three arrays hold every buffer (a call with 3 arrays costs the interpreter
+        # less than one with 11); the names below are views into them.
+        ints[[I_AT_TABLE, I_AT_TICKS, I_AT_PRESENT]] = N_INTS, N_INTS + 256, N_INTS + 256 + n
+        ints[[I_AT_SCALE, I_AT_Q, I_AT_Q_OUT]] = N_TIMES, N_TIMES + 5 * n, N_TIMES + 6 * n
+        reply_at = len(packet)
+        ints[[I_AT_REPLY, I_AT_EXPECT]] = reply_at, reply_at + REPLY_BUFFER
+        ints[I_AT_END] = reply_at + REPLY_BUFFER + expect.size
+        words = np.concatenate([ints, table, np.zeros(2 * n, dtype=np.int64)])
+        reals = np.concatenate([np.zeros(N_TIMES), rows.reshape(-1), np.zeros(2 * n)])
+        octets = np.zeros(ints[I_AT_END], dtype=np.uint8)
+        octets[: len(packet)] = np.frombuffer(packet, np.uint8)
+        octets[ints[I_AT_EXPECT] :] = expect.reshape(-1)
+        #: The kernel's arguments after the descriptor: int64, float64 and byte buffers.
+        self.args: tuple[Any, ...] = (words, reals, octets)
+        self.ints, self.times = words[:N_INTS], reals[:N_TIMES]
+        self.ticks, self.present = words[N_INTS + 256 : N_INTS + 256 + n], words[N_INTS + 256 + n :]
+        self.q, self.q_out = reals[N_TIMES + 5 * n : N_TIMES + 6 * n], reals[N_TIMES + 6 * n :]
+        self.packet = octets[: len(packet)]
+        self.reply = octets[reply_at : reply_at + REPLY_BUFFER]
+        self.expect = octets[ints[I_AT_EXPECT] :].reshape(expect.shape)
+        self.table = words[N_INTS : N_INTS + 256]
         #: The kernel's goals and positions: [rad] with a scale, else [ticks].
         self.goals: NDArray[Any] = self.ticks if scale is None else self.q
         self.out: NDArray[Any] = self.present if scale is None else self.q_out
         #: The port the plan is bound to for a bus's steady case, and its descriptor.
         self.port: Any = None
         self.fd = -1
-        rows = scale.rows() if scale is not None else np.zeros((5, n))
-        self.args: tuple[Any, ...] = (
-            self.ints,
-            self.times,
-            self.packet,
-            self.reply,
-            _expected_reply(protocol, read.size, ids),
-            np.array([dxl_codec.crc16(bytes((b,))) for b in range(256)], dtype=np.int64),
-            self.ticks,
-            self.present,
-            np.ascontiguousarray(rows, dtype=np.float64),
-            self.q,
-            self.q_out,
-        )
-        self.kernel = tick_kernel.control_tick
+        self.kernel = tick_kernel.run
         self.kernel(-1, *self.args)  # compiled (or loaded) now, not inside a transaction
         self.ints[I_TIMER] = tick_kernel.open_timer()
         self._closer = weakref.finalize(self, tick_kernel.close_timer, int(self.ints[I_TIMER]))

@@ -9,7 +9,7 @@ sum or Dynamixel CRC-16), one ``write`` of the Sync Write and the Sync Read requ
 ``ppoll`` until the replies' last byte is due plus the margin, one ``read``, the replies
 checked byte for byte (headers, IDs, status bytes, checksums) and unpacked into ticks
 (and radians). After a wake-up from the wait, the interpreter runs only the few
-bytecodes of its caller (:class:`robot_ik.drivers.control_tick.ControlTick`), not the
+bytecodes of its caller (:meth:`robot_ik.drivers.bus.ServoBus.try_tick`), not the
 few hundred of the Python path, which after each blocking wait run with cold caches.
 
 It returns a status code; anything but :data:`S_OK` hands the tick to the Python path
@@ -35,6 +35,15 @@ import numpy as np
 from numba import njit, types
 
 from robot_ik.drivers.control_tick import (
+    I_AT_END,
+    I_AT_EXPECT,
+    I_AT_PRESENT,
+    I_AT_Q,
+    I_AT_Q_OUT,
+    I_AT_REPLY,
+    I_AT_SCALE,
+    I_AT_TABLE,
+    I_AT_TICKS,
     I_EXTRA,
     I_N,
     I_NREAD,
@@ -47,6 +56,7 @@ from robot_ik.drivers.control_tick import (
     I_RSIZE,
     I_RSTRIDE,
     I_SAMPLES,
+    I_SCRATCH,
     I_SENT,
     I_TIMER,
     I_TOTAL,
@@ -57,7 +67,9 @@ from robot_ik.drivers.control_tick import (
     I_WOFF,
     I_WSIGN,
     I_WSIZE,
+    N_INTS,
     N_SAMPLES,
+    N_TIMES,
     S_DRY,
     S_NOTE,
     S_OK,
@@ -96,9 +108,10 @@ TFD_NONBLOCK_CLOEXEC = 0o4000 | 0o2000000
 
 
 @njit(cache=True)
-def _now(ts: np.ndarray) -> float:
-    _clock_gettime(CLOCK_MONOTONIC, ts.ctypes.data)
-    return ts[0] + ts[1] * 1e-9
+def _now(ints: np.ndarray) -> float:
+    """``time.monotonic()`` [s], through the scratch slots of ``ints``."""
+    _clock_gettime(CLOCK_MONOTONIC, ints.ctypes.data + 8 * I_SCRATCH)
+    return ints[I_SCRATCH] + ints[I_SCRATCH + 1] * 1e-9
 
 
 @njit(cache=True)
@@ -190,47 +203,49 @@ def _unpack(ints: np.ndarray, reply: np.ndarray, present: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _readable(fd: int, timer: int, deadline: float) -> bool:
+def _readable(fd: int, ints: np.ndarray, deadline: float) -> bool:
     """Wait until ``fd`` is readable (or hung up) or ``deadline`` [monotonic s] passes.
 
-    The deadline is the timer descriptor ``timer`` (``timerfd``, armed on the absolute
-    deadline, disarmed after), ``ppoll`` waiting on both with a timeout 0.1 s later as a
-    safety net; without a timer (``timer < 0``) or if arming it fails, ``ppoll``'s own
-    timeout at the deadline. Measured on the development VM (Firecracker guest, 2 cores):
-    a ``ppoll`` whose own timeout is 1.5 ms away cost the client 110-130 us of CPU a
-    tick, the same wait with a timer descriptor 50-60 us, a timeout of 5 ms or more
-    (the deadline then too late for a dropped reply) 40-50 us either way.
+    The deadline is the timer descriptor ``ints[I_TIMER]`` (``timerfd``, armed on the
+    absolute deadline, disarmed after), ``ppoll`` waiting on both with a timeout 0.1 s
+    later as a safety net; without a timer (-1) or if arming it fails, ``ppoll``'s own
+    timeout at the deadline. Measured on the development VM (Firecracker guest, 2
+    cores): a ``ppoll`` whose own timeout is 1.5-2 ms away cost the client 70-130 us
+    of CPU a wait, the same wait on a timer descriptor 30-60 us, a timeout of 5 ms or
+    more (too late a deadline for a dropped reply) 20-50 us.
     """
-    ts = np.zeros(4, dtype=np.int64)
-    poll = np.array([fd, POLLIN, timer, POLLIN], dtype=np.int32)  # struct pollfd x 2
-    left = max(0.0, deadline - _now(ts))
+    timer, at = ints[I_TIMER], I_SCRATCH + 2  # scratch: itimerspec (4), then 2 pollfds
+    left = max(0.0, deadline - _now(ints))
     armed = False
     if timer >= 0 and left > 0:
-        ts[2] = np.int64(deadline)
-        ts[3] = np.int64((deadline - ts[2]) * 1e9)
-        ts[0] = ts[1] = 0  # it_interval: once
-        armed = _timerfd_settime(timer, TFD_TIMER_ABSTIME, ts.ctypes.data, 0) == 0
+        ints[at], ints[at + 1] = 0, 0  # it_interval: once
+        ints[at + 2] = np.int64(deadline)
+        ints[at + 3] = np.int64((deadline - ints[at + 2]) * 1e9)
+        armed = _timerfd_settime(timer, TFD_TIMER_ABSTIME, ints.ctypes.data + 8 * at, 0) == 0
         left += 0.1 if armed else 0.0
-    ts[0] = np.int64(left)
-    ts[1] = np.int64((left - ts[0]) * 1e9)
-    ready = _ppoll(poll.ctypes.data, 2 if armed else 1, ts.ctypes.data, 0)
+    ints[at], ints[at + 1] = np.int64(left), np.int64((left - np.int64(left)) * 1e9)
+    ints[I_SCRATCH] = fd | (POLLIN << 32)  # struct pollfd {int fd; short events, revents}
+    ints[I_SCRATCH + 1] = timer | (POLLIN << 32)
+    ready = _ppoll(
+        ints.ctypes.data + 8 * I_SCRATCH, 2 if armed else 1, ints.ctypes.data + 8 * at, 0
+    )
+    revents = (ints[I_SCRATCH] >> 48) & 0xFFFF
     if armed:
-        ts[:] = 0
-        _timerfd_settime(timer, 0, ts.ctypes.data, 0)  # disarmed: it never fires late
-    return ready > 0 and (poll[1] >> 16) & (POLLIN | POLLERR | POLLHUP) != 0
+        ints[at : at + 4] = 0
+        _timerfd_settime(timer, 0, ints.ctypes.data + 8 * at, 0)  # disarmed: it never fires late
+    return ready > 0 and revents & (POLLIN | POLLERR | POLLHUP) != 0
 
 
 @njit(cache=True)
 def _await(fd: int, ints: np.ndarray, times: np.ndarray, reply: np.ndarray) -> int:
     """Wait until the replies are in or the deadline passes, then read them once."""
-    if not _readable(fd, ints[I_TIMER], times[T_DUE] + times[T_MARGIN]):
+    if not _readable(fd, ints, times[T_DUE] + times[T_MARGIN]):
         return S_WAIT_ENDED
     got = _read(fd, reply.ctypes.data, reply.size)
     if got <= 0:
         return S_WAIT_ENDED
     ints[I_NREAD] = got
-    ts = np.zeros(2, dtype=np.int64)
-    now = times[T_REPLY_AT] = _now(ts)
+    now = times[T_REPLY_AT] = _now(ints)
     if got < ints[I_REPLY]:
         return S_SHORT
     early = now < times[T_DUE] - times[T_REPLY] / 2
@@ -238,7 +253,7 @@ def _await(fd: int, ints: np.ndarray, times: np.ndarray, reply: np.ndarray) -> i
     return S_OK if got == ints[I_REPLY] else S_UNCLEAN
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def control_tick(
     fd: int,
     ints: np.ndarray,
@@ -264,8 +279,7 @@ def control_tick(
         return status
     if fd < 0:
         return S_DRY
-    ts = np.zeros(2, dtype=np.int64)
-    start = times[T_START] = _now(ts)
+    start = times[T_START] = _now(ints)
     total = ints[I_TOTAL]
     sent = _write(fd, packet.ctypes.data, total)
     times[T_WIRE_FREE] = max(start, times[T_WIRE_FREE]) + total * times[T_BYTE]
@@ -289,6 +303,27 @@ def control_tick(
         times[T_SAMPLES + taken] = times[T_REPLY_AT] - times[T_DUE]
         ints[I_SAMPLES] = taken = taken + 1
     return S_NOTE if ints[I_EXTRA] or taken >= N_SAMPLES else S_OK
+
+
+@njit(cache=True, nogil=True)
+def run(fd: int, words: np.ndarray, reals: np.ndarray, octets: np.ndarray) -> int:
+    """:func:`control_tick` on a plan's three arrays (``TickPlan.args``): the int64
+    words (``ints``, the CRC table, goal and present ticks), the float64 reals
+    (``times``, the tick scale's rows, goal and present radians) and the bytes (the
+    packets, the reply buffer, the expected reply), cut into the views it takes at the
+    offsets the ``I_AT_*`` slots of ``ints`` give."""
+    ints = words[:N_INTS]
+    n = ints[I_N]
+    table = words[ints[I_AT_TABLE] : ints[I_AT_TICKS]]
+    ticks, present = words[ints[I_AT_TICKS] : ints[I_AT_PRESENT]], words[ints[I_AT_PRESENT] :]
+    scale = reals[ints[I_AT_SCALE] : ints[I_AT_Q]].reshape((5, n))
+    q, q_out = reals[ints[I_AT_Q] : ints[I_AT_Q_OUT]], reals[ints[I_AT_Q_OUT] :]
+    packet, reply = octets[: ints[I_AT_REPLY]], octets[ints[I_AT_REPLY] : ints[I_AT_EXPECT]]
+    expect = octets[ints[I_AT_EXPECT] : ints[I_AT_END]].reshape((2, ints[I_REPLY]))
+    times = reals[:N_TIMES]
+    return control_tick(
+        fd, ints, times, packet, reply, expect, table, ticks, present, scale, q, q_out
+    )
 
 
 @njit(cache=True)

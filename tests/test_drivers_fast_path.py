@@ -472,7 +472,7 @@ def test_the_compiled_packets_and_parse_equal_the_python_ones(
     lo, hi = present.value_range
     values = data.draw(st.lists(st.integers(lo, hi), min_size=len(ids), max_size=len(ids)))
     reply = clean_reply(protocol, dict(zip(ids, values, strict=True)))
-    ints, _, _, buf, expect, table, _, out = plan.args[:8]
+    ints, buf, expect, table, out = plan.ints, plan.reply, plan.expect, plan.table, plan.present
     buf[: len(reply)] = np.frombuffer(reply, np.uint8)
     assert tick_kernel._clean(ints, buf, expect, table)
     tick_kernel._unpack(ints, buf, out)
@@ -490,7 +490,7 @@ def test_the_compiled_parse_refuses_every_changed_byte(protocol: str, flip: int)
     reply = bytearray(clean_reply(protocol, VALUES))
     at = flip % len(reply)
     reply[at] ^= 1 + flip % 255
-    ints, _, _, buf, expect, table = plan.args[:6]
+    ints, buf, expect, table = plan.ints, plan.reply, plan.expect, plan.table
     buf[: len(reply)] = np.frombuffer(bytes(reply), np.uint8)
     assert not tick_kernel._clean(ints, buf, expect, table)
     assert reader.parse(bytes(reply)) is None or reader.parse(bytes(reply))[0] != (0,) * 6
