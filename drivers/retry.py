@@ -50,8 +50,11 @@ class ReplyTimer:
     expected wire time (request, return delays, reply). Then
     ``deviation += (|smoothed - sample| - deviation) / 4``,
     ``smoothed += (sample - smoothed) / 8`` and the margin is
-    ``smoothed + 4 deviation`` within ``[floor, ceiling]``. A timeout doubles
-    the margin (to at least ``backoff_floor``) until the next sample. Retried
+    ``smoothed + 4 deviation`` within ``[floor, ceiling]``. A timeout multiplies
+    the margin by ``backoff`` (to at least ``backoff_floor``) until the next sample:
+    RFC 6298 doubles it; 4 here, since on a loaded 2-core host a healthy emulator's
+    replies came more than the doubled margins late twice in a row (2 BusTimeouts in
+    2,000 loops at load 2), and a retry that succeeds does not wait its margin. Retried
     transactions give no sample (Karn's rule: the reply may be the previous
     try's). Until ``warmup`` samples have come the margin stays at least
     ``initial``, as RFC 6298 starts with a long timeout: the first transactions
@@ -64,6 +67,7 @@ class ReplyTimer:
         ceiling: largest margin [s].
         backoff_floor: smallest margin after a timeout [s].
         warmup: samples before the learned estimate alone sets the margin.
+        backoff: factor of the margin after each timeout.
     """
 
     def __init__(
@@ -74,6 +78,7 @@ class ReplyTimer:
         ceiling: float = 0.05,
         backoff_floor: float = 0.002,
         warmup: int = 4,
+        backoff: float = 4.0,
     ) -> None:
         if not 0 < floor <= initial <= ceiling or not floor <= backoff_floor <= ceiling:
             raise InputError(
@@ -82,6 +87,7 @@ class ReplyTimer:
                 f"ceiling {ceiling}, backoff_floor {backoff_floor}"
             )
         self.floor, self.ceiling, self.backoff_floor = floor, ceiling, backoff_floor
+        self.backoff = max(1.0, float(backoff))
         self.initial, self.warmup = initial, max(0, int(warmup))
         self.margin = initial
         self.smoothed: float | None = None
@@ -116,7 +122,7 @@ class ReplyTimer:
 
     def timed_out(self) -> None:
         """A reply did not come within the margin: back off."""
-        self.margin = min(self.ceiling, max(2 * self.margin, self.backoff_floor))
+        self.margin = min(self.ceiling, max(self.backoff * self.margin, self.backoff_floor))
 
     def settle(self, margin: float) -> None:
         """Margin back to the estimate (or to ``margin`` without samples), ending any

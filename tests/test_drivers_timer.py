@@ -64,9 +64,9 @@ def test_timeouts_back_off_and_a_sample_ends_the_back_off() -> None:
         t.observe(0.0)
     assert t.margin == t.floor
     t.timed_out()
-    assert t.margin == t.backoff_floor  # 2 x the 1 ms floor
+    assert t.margin == t.backoff * t.floor  # 4 x the 1 ms floor
     t.timed_out()
-    assert t.margin == 2 * t.backoff_floor
+    assert t.margin == t.backoff**2 * t.floor
     for _ in range(10):
         t.timed_out()
     assert t.margin == t.ceiling

@@ -65,8 +65,9 @@ class Emulator:
             self.stop()
             raise AssertionError(f"sim-bus did not start: {line!r}")
 
-    def bus(self) -> Any:
-        return rp.Bus(self.link, BAUD, 0.1, self.defs)
+    def bus(self, timeout: float = 0.1) -> Any:
+        """A rustypot bus on the link, its reply timeout ``timeout`` [s]."""
+        return rp.Bus(self.link, BAUD, timeout, self.defs)
 
     def stop(self) -> None:
         if self.proc.poll() is None:
@@ -231,25 +232,31 @@ def test_dynamixel_reverse_drive_mode(emulator: Callable[[str], Emulator]) -> No
     seen over the bus by clearing the bit again (torque off) and reading the position."""
     emu = emulator("koch")
     sid = emu.ids[3]
-    with emu.bus() as bus:
+    # Regression: on a loaded host this failed once (its log was not kept). The checks
+    # read each position once, right after a write, with a 0.1 s reply timeout: a host
+    # pause past it fails the read, or leaves a late reply that a client which does not
+    # drop unread input takes as the next answer. A 1 s timeout, and every expected
+    # position waited for (30 s) rather than read once, keep a pause from deciding it.
+    with emu.bus(timeout=1.0) as bus:
+
+        def reads(value: int) -> Callable[[], bool]:
+            return lambda: bus.read_register(sid, "present_position", RETRIES) == value
+
         start = bus.read_register(sid, "present_position", RETRIES)  # shaft, normal mode
         try:
             bus.write_register(sid, "drive_mode", 1, RETRIES)
-            mirrored = bus.read_register(sid, "present_position", RETRIES)
-            assert mirrored == 4096 - start
+            wait_for(reads(4096 - start), "the position mirrored")
+            mirrored = 4096 - start
             bus.set_torque([sid], True, RETRIES)
             bus.write_register(sid, "goal_position", mirrored + 200, RETRIES)
-            wait_for(
-                lambda: bus.read_register(sid, "present_position", RETRIES) == mirrored + 200,
-                "the reversed servo reaches its goal",
-            )
+            wait_for(reads(mirrored + 200), "the reversed servo reaches its goal")
             bus.set_torque([sid], False, RETRIES)
             bus.write_register(sid, "drive_mode", 0, RETRIES)
-            assert bus.read_register(sid, "present_position", RETRIES) == start - 200
+            wait_for(reads(start - 200), "the shaft turned the other way")
         finally:
             bus.set_torque([sid], False, RETRIES)
             bus.write_register(sid, "drive_mode", 0, RETRIES)
             bus.set_torque([sid], True, RETRIES)
             bus.write_register(sid, "goal_position", start, RETRIES)
-            wait_for(lambda: bus.read_register(sid, "present_position", RETRIES) == start, "back")
+            wait_for(reads(start), "back")
             bus.set_torque([sid], False, RETRIES)
