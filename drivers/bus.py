@@ -167,6 +167,7 @@ class ServoBus(ABC):
         # (register, ids) -> checked ids and register, for the control-loop calls.
         self._plans: dict[tuple[str, tuple[int, ...]], Plan] = {}
         self._plan_epoch = 0  # counts the starts over of the plans (tick plans compare it)
+        self._position_ticks: dict[tuple[int, ...], TickPlan | None] = {}
         for sid, name in (models or {}).items():
             self._learn_model(self._check_id(sid), model_by_name(name))
         self._open = False
@@ -824,8 +825,34 @@ class ServoBus(ABC):
         self, goals: Mapping[int, int], ids: Iterable[int]
     ) -> dict[int, int]:
         """Sync write ``Goal_Position`` [ticks] (``{id: ticks}``) and read
-        ``Present_Position`` of ``ids`` [ticks] in one transaction (:meth:`write_read`)."""
+        ``Present_Position`` of ``ids`` [ticks] in one transaction (:meth:`write_read`).
+
+        When the goals are for ``ids``, in that order, the tick is the compiled one
+        (:meth:`try_tick`, a plan kept per ids); anything it does not take goes the
+        Python path, with the same errors."""
+        key = ids if isinstance(ids, tuple) else tuple(ids)
+        tick = self._position_ticks.get(key)
+        if tick is None or tick.epoch != self._plan_epoch:
+            tick = self._position_tick(key)
+        if tick is not None and tuple(goals) == key:
+            try:
+                out = self.try_tick(tick, [goals[sid] for sid in key])
+            except (OverflowError, TypeError, ValueError):  # not an int64: Python refuses it
+                out = None
+            if out is not None:
+                return dict(zip(key, out.tolist(), strict=True))
         return self.write_read("Goal_Position", goals, "Present_Position", ids)
+
+    def _position_tick(self, ids: tuple[int, ...]) -> TickPlan | None:
+        """The tick plan of :meth:`sync_write_read_positions` on ``ids`` (None: none)."""
+        if len(self._position_ticks) >= 16:
+            self._position_ticks.clear()
+        try:
+            tick = self.tick_plan("Goal_Position", "Present_Position", ids)
+        except (InputError, UnknownNameError):  # the Python path names the problem
+            return None
+        self._position_ticks[ids] = tick
+        return tick
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         """Enable or disable torque on ``ids`` (one write with reply per servo)."""
