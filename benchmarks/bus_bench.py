@@ -6,8 +6,8 @@ loop is measured as the teleoperation loop's call, ``JointBus.write_read(q)``
 (radians, checked against the calibration of so101 / koch; one compiled call,
 :mod:`robot_ik.drivers.tick_kernel`: the headline figures), as the same in ticks
 (``bus.tick(plan, goals)``, int64 arrays), as the dict-of-ticks call
-``sync_write_read_positions`` (both packets in one ``write``, one wait, in Python)
-and as two calls, ``sync_write_positions`` then ``sync_read_positions``.
+``sync_write_read_positions`` (the compiled tick too, dicts converted around it)
+and as two calls, ``sync_write_positions`` then ``sync_read_positions`` (Python).
 The emulator runs in its own process and paces every reply at 10 bits a byte.
 Reported per protocol:
 
@@ -541,10 +541,8 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
         "python_around_the_kernel": out["client_cpu_us_per_loop"]
         - out["kernel_alone"]["client_cpu_us_per_loop"],
     }
-    for name in ("dict_one_call", "separate_calls"):
-        figures = out[name]
-        floor = out["io_floor"] if name == "dict_one_call" else figures["io_floor"]
-        figures["cpu_breakdown_us_per_loop"] = cpu_breakdown(figures, floor, protocol)
+    sep = out["separate_calls"]  # the Python path's parts
+    sep["cpu_breakdown_us_per_loop"] = cpu_breakdown(sep, sep["io_floor"], protocol)
     out["turnaround_us_p50"] = 1e3 * (out["p50_ms"] - out["wire_limit_ms"])
     out["fresh_starts"] = fresh_starts(protocol, 10)
     rust = out["rustypot"]
