@@ -4,6 +4,7 @@ packets, :mod:`~robot_ik.drivers.sync_packets`, on the port's descriptor)."""
 
 from __future__ import annotations
 
+import termios
 import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, ClassVar
@@ -291,7 +292,10 @@ class SdkPortBus(ServoBus):
         )
         if fd is None or not self._fast_read_wanted(tick.ids):
             return None
-        port.prepare_exchange(tick.reply_size)
+        try:
+            port.prepare_exchange(tick.reply_size)
+        except (OSError, termios.error):  # nothing sent: the Python path meets it, retried
+            return None
         times = tick.times
         times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, margin
         times[T_BYTE], times[T_REPLY] = port.tx_time_per_byte / 1000, self._reply_s(tick)

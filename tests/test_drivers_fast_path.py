@@ -675,3 +675,28 @@ def test_compiled_ticks_on_the_wire_hand_their_samples_over_in_batches(protocol:
         assert port.stray_input and termios.tcgetattr(port.descriptor())[6][termios.VMIN] == 0
         assert bus.tick(plan, goals).tolist() == [2048] * len(IDS)
         assert plan.port is port and not port.stray_input
+
+
+def test_the_compiled_tick_redoes_a_failed_write_in_python(protocol: str, run: Run) -> None:
+    """A ``write`` the kernel could not make (here the bus's descriptor is made one that
+    refuses writes) sent nothing: the Python path issues it again for its typed error (a
+    lost port), the bus reopens the port and the retry sends the goals and the read once
+    more; what went out before is not repeated."""
+    reply = clean_reply(protocol, VALUES)
+    bus, chain = run([reply, reply])
+    bus.timeout_margin = "auto"  # the learned margin: ticks take their steady case
+    plan = arm_plan(bus)
+    assert bus.tick(plan, goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    port = bus._port  # type: ignore[attr-defined]
+    assert plan.port is port
+    port.stray_input = False  # as after a clean tick: the kernel's own write comes first
+    keeper = os.open(chain.path, os.O_RDWR | os.O_NOCTTY)  # the chain lives on meanwhile
+    null = os.open(os.devnull, os.O_RDONLY)
+    try:
+        os.dup2(null, port.descriptor())  # write() on it fails (EBADF)
+        assert bus.tick(plan, goal_array()).tolist() == [VALUES[sid] for sid in IDS]
+    finally:
+        os.close(null)
+        os.close(keeper)
+    assert bus.stats.reconnects == 1 and bus.stats.retries == 1
+    assert chain.requests == [0x83, read_instruction(protocol)] * 2  # nothing from the failed one
