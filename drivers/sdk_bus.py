@@ -258,6 +258,7 @@ class SdkPortBus(ServoBus):
         port = self._port  # the steady case first: the fewest bytecodes after the wait
         if (
             tick.port is not port
+            or port is None
             or port.stray_input
             or port.min_read != tick.min_read
             or tick.epoch != self._plan_epoch

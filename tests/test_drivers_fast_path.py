@@ -28,6 +28,7 @@ from robot_ik.drivers.dynamixel import DynamixelBus
 from robot_ik.drivers.errors import (
     BusCorruptPacket,
     BusDisconnected,
+    BusError,
     BusTimeout,
     ServoHardwareError,
 )
@@ -700,3 +701,10 @@ def test_the_compiled_tick_redoes_a_failed_write_in_python(protocol: str, run: R
         os.close(keeper)
     assert bus.stats.reconnects == 1 and bus.stats.retries == 1
     assert chain.requests == [0x83, read_instruction(protocol)] * 2  # nothing from the failed one
+
+
+def test_a_tick_on_a_bus_not_open_is_refused_as_any_transaction() -> None:
+    bus = FeetechBus("/dev/null")
+    plan = arm_plan(bus)
+    with pytest.raises(BusError, match="not open"):
+        bus.tick(plan, goal_array())
