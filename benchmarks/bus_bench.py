@@ -40,7 +40,9 @@ Reported per protocol:
   lost loops and the cost of one dropped reply with the SDK's fixed timeout;
 * the same loop through rustypot (Pollen Robotics' Rust implementation of both
   protocols, which LeRobot's motor buses run on): ``Bus.sync_write_register``
-  + ``Bus.sync_read_register`` (plain Sync Read on Dynamixel), rate and CPU;
+  + ``Bus.sync_read_register`` (plain Sync Read on Dynamixel), rate and CPU; and
+  the teleoperation call and rustypot alternating in blocks, so both meet the
+  same load;
 * fresh starts: the first write after an emulator has started, over several
   fresh emulator processes (a host pause there once made the first transaction
   of a healthy bus fail).
@@ -301,6 +303,54 @@ def rustypot_loop(protocol: str, path: str, loops: int) -> dict[str, Any] | None
         }
 
 
+def interleaved(
+    protocol: str, bus: ServoBus, loops: int, *, rounds: int = 6
+) -> dict[str, Any] | None:
+    """The teleoperation call and rustypot in alternating blocks on the same emulator
+    (``loops // rounds`` loops each, after 20 to warm up), so that both meet the same
+    load; the client's CPU per loop of each block and the ratio of the medians. None
+    where rustypot is not installed. Between blocks the bus's port is marked as
+    touched (rustypot set the terminal's attributes), so its next tick sets it up again."""
+    try:
+        import rustypot
+    except ImportError:
+        return None
+    controller = (
+        rustypot.Sts3215PyController if protocol == "feetech" else rustypot.Xl330PyController
+    )
+    motors = dict.fromkeys(IDS, controller.definition())
+    teleop, block = joint_loop(protocol, bus), max(1, loops // rounds)
+    port = bus._port  # type: ignore[attr-defined]
+    ours: list[float] = []
+    theirs: list[float] = []
+    rust_failed = 0
+    for _ in range(rounds):
+        port.stray_input, port.min_read = True, -1
+        for k in range(20):
+            teleop(bus, k)
+        cpu0 = cpu_times()
+        for k in range(block):
+            teleop(bus, k)
+        ours.append(cpu_figures(cpu0, 1.0, block)["client_cpu_us_per_loop"])
+        time.sleep(0.01)  # nothing of the bus's last tick still on the way
+        termios.tcflush(port.descriptor(), termios.TCIFLUSH)
+        with rustypot.Bus(bus.port, BAUD, 0.05, motors) as rb:
+            failed = 0
+            for k in range(20 + block):
+                if k == 20:
+                    cpu0 = cpu_times()
+                try:
+                    rb.sync_write_register(IDS, "goal_position", [2048 + k % 50] * len(IDS))
+                    rb.sync_read_register(IDS, "present_position")
+                except (RuntimeError, OSError, ValueError):
+                    failed += 1
+            theirs.append(cpu_figures(cpu0, 1.0, block)["client_cpu_us_per_loop"])
+            rust_failed += failed
+    return {"rounds": rounds, "loops_per_block": block, "this_bus_us_per_loop": ours,
+            "rustypot_us_per_loop": theirs, "rustypot_failed_loops": rust_failed,
+            "median_ratio": statistics.median(ours) / statistics.median(theirs)}  # fmt: skip
+
+
 def loop_templates(protocol: str) -> tuple[Register, SyncWriteTemplate, SyncReadTemplate]:
     """The goal register and the loop's two packet templates, as the bus makes them."""
     model = model_by_name(SETUPS[protocol]["model"])
@@ -520,6 +570,7 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
             out["dict_one_call"] = steady_loop(bus, loops, loop=loop_write_read, emulator=sim.pid)
             out["separate_calls"] = steady_loop(bus, loops, loop=loop_once, emulator=sim.pid)
             out["kernel_alone"] = kernel_alone(bus, loops)
+            out["interleaved_with_rustypot"] = interleaved(protocol, bus, loops)
             deadline_s = wire_limit_s + bus.reply_timer.margin
             out["ratio_to_wire_limit"] = out["rate_hz"] / out["wire_limit_hz"]
             out["dropped_reply_loop_ms"] = after_drops(bus, sim, per_loop, teleop)
@@ -616,6 +667,13 @@ def report(run: dict[str, Any]) -> None:
                   f"turnaround {rust['turnaround_us_p50']:.0f} us, "
                   f"failed {rust['failed_loops']}; this bus's CPU "
                   f"{r['cpu_per_loop_vs_rustypot']:.2f}x")  # fmt: skip
+        inter = r.get("interleaved_with_rustypot")
+        if inter is not None:
+            mine, theirs = inter["this_bus_us_per_loop"], inter["rustypot_us_per_loop"]
+            print(f"{'alternate':>9}: {inter['rounds']} blocks of {inter['loops_per_block']}: "
+                  f"this bus {' '.join(f'{x:.0f}' for x in mine)} us/loop, rustypot "
+                  f"{' '.join(f'{x:.0f}' for x in theirs)}; medians "
+                  f"{inter['median_ratio']:.2f}x")  # fmt: skip
         fs = r["fresh_starts"]
         print(f"{'fresh':>9}: first write max {fs['first_write_max_ms']:.1f} ms over "
               f"{fs['starts']} starts, {fs['failed']} failed")  # fmt: skip
