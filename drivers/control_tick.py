@@ -29,6 +29,11 @@ from robot_ik.drivers.sim import dxl_codec, sts_codec
 from robot_ik.drivers.sync_packets import SyncReadTemplate, SyncWriteTemplate
 from robot_ik.drivers.tables import Register
 
+# The kernel compiles these constants in, and numba's on-disk cache is keyed on the source
+# of tick_kernel.py alone: a change here must come with a change of tick_kernel.py (its
+# KERNEL_LAYOUT), or a process would load a kernel compiled with the old values.
+LAYOUT = 1
+
 # Status codes.
 S_OK = 0  #: replies clean: ``present`` (and ``q_out``) hold the positions
 S_DRY = 1  #: ``fd < 0``: the packet was built, nothing sent
@@ -118,6 +123,12 @@ class TickPlan:
         epoch: int,
     ) -> None:
         from robot_ik.drivers import tick_kernel  # numba: only once a tick is planned
+
+        if tick_kernel.KERNEL_LAYOUT != LAYOUT:
+            raise RuntimeError(
+                f"tick_kernel.py was written for layout {tick_kernel.KERNEL_LAYOUT}, "
+                f"control_tick.py has {LAYOUT}: update both together"
+            )
 
         writer, reader = templates
         n = len(ids)

@@ -90,6 +90,11 @@ from robot_ik.drivers.control_tick import (
     T_WIRE_FREE,
 )
 
+#: The layout of :mod:`~robot_ik.drivers.control_tick` this source was written for: its
+#: constants are compiled in and numba's cache is keyed on this file only, so a new layout
+#: there is a change here too (TickPlan checks the two agree).
+KERNEL_LAYOUT = 1
+
 _write: Any = types.ExternalFunction("write", types.intp(types.intc, types.intp, types.uintp))
 _read: Any = types.ExternalFunction("read", types.intp(types.intc, types.intp, types.uintp))
 _ppoll: Any = types.ExternalFunction(
