@@ -4,11 +4,37 @@ packets, :mod:`~robot_ik.drivers.sync_packets`, on the port's descriptor)."""
 
 from __future__ import annotations
 
+import termios
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, ClassVar
 
+import numpy as np
+
 from robot_ik.drivers.bus import Plan, ServoBus
+from robot_ik.drivers.calibration import TickScale
+from robot_ik.drivers.control_tick import (
+    I_EXTRA,
+    I_NREAD,
+    I_SAMPLES,
+    I_SENT,
+    S_NOTE,
+    S_OK,
+    S_REFUSED,
+    S_SHORT,
+    S_STUFFING,
+    S_UNCLEAN,
+    S_WRITE_FAILED,
+    T_BYTE,
+    T_DUE,
+    T_MARGIN,
+    T_REPLY,
+    T_REPLY_AT,
+    T_SAMPLES,
+    T_START,
+    T_WIRE_FREE,
+    TickPlan,
+)
 from robot_ik.drivers.errors import BusError
 from robot_ik.drivers.sync_packets import (
     Replies,
@@ -16,7 +42,7 @@ from robot_ik.drivers.sync_packets import (
     SyncTemplates,
     SyncWriteTemplate,
 )
-from robot_ik.drivers.tables import Register
+from robot_ik.drivers.tables import Area, Register
 from robot_ik.errors import InputError
 
 
@@ -46,8 +72,10 @@ class SdkPortBus(ServoBus):
         self._port = port
 
     def _sdk_close(self) -> None:
-        if self._port is not None and self._port.is_open:
-            self._port.closePort()
+        if self._port is not None:
+            self._port.stray_input = True  # no tick takes its steady case on it again
+            if self._port.is_open:
+                self._port.closePort()
 
     @property
     def _p(self) -> Any:
@@ -169,7 +197,14 @@ class SdkPortBus(ServoBus):
         if buf is None:  # no POSIX descriptor: the SDK's path makes this try
             self._stats["transactions"] -= not retry
             return None
-        parsed = reader.parse(buf)
+        return self._fast_outcome(plan, buf, retry=retry)
+
+    def _fast_outcome(self, plan: Plan, buf: bytes | bytearray, *, retry: bool) -> dict[int, int]:
+        """The values of the Sync Read of ``plan`` from the bytes ``buf`` an exchange
+        returned (the template's parse, else the SDK's parser); the first try's reply
+        gives the reply timer its sample."""
+        port, ids = self._port, plan.ids
+        parsed = plan.fast.read.parse(buf)
         if parsed is None:
             out = self._unclean_replies(plan, buf)
             port.reply_at = time.monotonic()
@@ -195,6 +230,146 @@ class SdkPortBus(ServoBus):
             data, result = {}, int(self.sdk.COMM_RX_TIMEOUT)
         self._fast_read_answered(plan.ids, result == self.sdk.COMM_SUCCESS)
         return self._sync_read_values(plan, data, result, plan.read_what)
+
+    # -- the control loop's tick as one compiled call (tick_kernel) -------------
+    def tick_plan(
+        self,
+        write_register: str,
+        read_register: str,
+        ids: Iterable[int],
+        *,
+        scale: TickScale | None = None,
+    ) -> TickPlan | None:
+        wplan, rplan = self.plan(write_register, ids), self.plan(read_register, ids)
+        reg = wplan.register
+        if reg.access != "RW" or reg.area is not Area.RAM:
+            raise InputError(
+                f"register {write_register} cannot be sync written in a control loop: "
+                f"{'read-only' if reg.access != 'RW' else 'EEPROM'}; a writable RAM "
+                "register (Goal_Position, ...) can"
+            )
+        templates = (wplan.fast.write, rplan.fast.read)
+        return TickPlan(
+            self.protocol, reg, rplan.register, rplan.ids, templates=templates, scale=scale,
+            epoch=self.plan_epoch,
+        )  # fmt: skip
+
+    def try_tick(self, tick: TickPlan, goals: Sequence[float] | np.ndarray) -> np.ndarray | None:
+        port = self._port  # the steady case first: the fewest bytecodes after the wait
+        if (
+            tick.port is not port
+            or port is None
+            or port.stray_input
+            or port.min_read != tick.min_read
+            or tick.epoch != self._plan_epoch
+            or self.timeout_margin != "auto"
+            or len(goals) != tick.n
+        ):
+            return self._tick_set_up(tick, goals)
+        times = tick.times
+        times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, self.reply_timer.margin
+        tick.goals[:] = goals
+        status = tick.kernel(tick.fd, *tick.args)
+        if status != S_OK:
+            return self._tick_noted(tick, status)
+        self._stats["transactions"] += 1
+        return tick.out.copy()
+
+    def _tick_set_up(
+        self, tick: TickPlan, goals: Sequence[float] | np.ndarray
+    ) -> np.ndarray | None:
+        """:meth:`try_tick` when its steady case does not hold (the first tick on a port,
+        any other transaction since, a fixed margin): every check, the port prepared
+        (input dropped, ``VMIN``), the tick run, and, when it went clean, the plan bound
+        to the port for the steady case."""
+        port, margin = self._port, self.margin
+        tick.port = None
+        if tick.epoch != self._plan_epoch or margin is None or len(goals) != tick.n:
+            return None
+        fd = (
+            port.descriptor()
+            if port is not None and self._open and not self._needs_reopen
+            else None
+        )
+        if fd is None or not self._fast_read_wanted(tick.ids):
+            return None
+        try:
+            port.prepare_exchange(tick.reply_size)
+        except (OSError, termios.error):  # nothing sent: the Python path meets it, retried
+            return None
+        times = tick.times
+        times[T_WIRE_FREE], times[T_MARGIN] = port.wire_free, margin
+        times[T_BYTE], times[T_REPLY] = port.tx_time_per_byte / 1000, self._reply_s(tick)
+        tick.goals[:] = goals
+        tick.fd = fd
+        status = tick.kernel(fd, *tick.args)
+        if status in (S_OK, S_NOTE):
+            port.stray_input = False  # read exactly its reply (S_NOTE says if not)
+            self._fast_read_answered(tick.ids, True)
+            if self.timeout_margin == "auto" and self._fast_read_settled(tick.ids):
+                tick.port = port
+        if status != S_OK:
+            return self._tick_noted(tick, status)
+        self._stats["transactions"] += 1
+        return tick.out.copy()
+
+    def _fast_read_settled(self, ids: list[int]) -> bool:
+        """Whether a clean fast-path Sync Read of ``ids`` needs no bookkeeping after it
+        (:meth:`_fast_read_answered` does nothing), so ticks may skip it."""
+        return True
+
+    def _tick_noted(self, tick: TickPlan, status: int) -> np.ndarray | None:
+        """A tick the kernel ended with anything but ``S_OK``: its reply-timer samples
+        taken, in order (:data:`~robot_ik.drivers.control_tick.S_NOTE`: then the
+        positions), or the tick handed over to the Python path."""
+        ints, times, port = tick.ints, tick.times, self._port
+        observe = self.reply_timer.observe
+        for late in times[T_SAMPLES : T_SAMPLES + ints[I_SAMPLES]].tolist():
+            observe(late)
+        ints[I_SAMPLES] = 0
+        if status == S_NOTE:
+            self._stats["transactions"] += 1
+            if ints[I_EXTRA]:  # early or long: unread input may wait; the next one flushes
+                port.stray_input = True
+            return tick.out.copy()
+        tick.port = None
+        port.wire_free = times[T_WIRE_FREE]
+        return self._tick_handed_over(tick, status, tick.fd, times[T_MARGIN])
+
+    def _reply_s(self, tick: TickPlan) -> float:
+        """The wire time [s] of ``tick``'s replies and the servos' return delays."""
+        return tick.reply_size * 10.0 / self.baudrate + len(tick.ids) * self.return_delay
+
+    def _tick_handed_over(
+        self, tick: TickPlan, status: int, fd: int, margin: float
+    ) -> np.ndarray | None:
+        """The tick the kernel stopped with ``status``, on the Python path: from the
+        start if nothing was sent, else from where the kernel stopped (the failing
+        system call re-issued in Python, the bytes read handed on), retried as any."""
+        if status in (S_REFUSED, S_STUFFING):
+            return None  # nothing sent: the caller's Python path refuses or stuffs
+        port, times, ints = self._port, tick.times, tick.ints
+        self._stats["transactions"] += 1
+        port.request_sent(times[T_START], times[T_DUE], margin_ms=margin * 1000)
+        sent = 0 if status == S_WRITE_FAILED else int(ints[I_SENT])
+        got = status in (S_SHORT, S_UNCLEAN)
+        data = tick.reply[: ints[I_NREAD]].tobytes() if got else None
+        request, goals = tick.request(), tick.ticks.tolist()
+        wplan, rplan = self.plan(tick.write.name, tick.ids), self.plan(tick.read.name, tick.ids)
+
+        def first_try() -> dict[int, int]:
+            buf = port.finish_exchange(
+                fd, request, sent, tick.reply_size, reply_ms=times[T_REPLY] * 1000,
+                data=data, read_at=times[T_REPLY_AT] if got else None,
+            )  # fmt: skip
+            return self._fast_outcome(rplan, buf, retry=False)
+
+        wire = wplan.register.to_wire(goals)
+        out = self._write_read_plans(wplan, goals, wire, rplan, first_try=first_try)
+        present = [out[sid] for sid in tick.ids]
+        if tick.scale is None:
+            return np.array(present, dtype=np.int64)
+        return tick.scale.to_rad(present)
 
     def _fast_sync_write(self, plan: Plan, wire: list[int]) -> bool:
         """One Sync Write from the template: the values packed, one ``write``."""
