@@ -12,11 +12,18 @@ turned into the robot's axes and scaled::
 with ``A`` the capture-to-robot rotation (the mapping's up axis, then the heading the
 left and right points give at the reference), ``s`` the robot's distances between the
 tracked points over the human's at the reference, ``x^ref`` and ``R^ref`` the keypoints
-in the robot's reference pose (the mapping's ``[reference] q``) and ``Q`` the points'
-orientations. An orientation target is used where the mapping weighs the keypoint's
-orientation and the reference frame carries one. The reference frame is the first
-frame (the operator holds the robot's reference pose when the stream starts, as
-``calibrate(reference="first")`` assumes), or one given (e.g. from a clip).
+in the robot pose that stands for the reference frame and ``Q`` the points'
+orientations. That pose is the mapping's ``[reference] q`` (the operator holds it when
+the stream starts), or, when the reference frame carries the whole skeleton (a
+calibration take, ``--calibrate-from CLIP``), the retargeter's solve of that frame
+(:func:`retargeted_reference`): then the keypoints start where the retargeter puts
+them, not where the robot's own reference pose has them (on CMU 02_01 onto op3 the
+hands of the two differ by 30 mm), and a :class:`~robot_ik.ik.StylePrior` learned from
+full retargets meets the kind of points its examples had. An orientation target is
+used where the mapping weighs the keypoint's orientation and the reference frame
+carries one. The reference frame is the first frame (the operator holds the robot's
+reference pose when the stream starts, as ``calibrate(reference="first")`` assumes),
+or one given (e.g. from a clip).
 
 IK tasks: a position (or pose) task per tracked keypoint, and for the rest of the body
 the tasks of :func:`robot_ik.retarget.sparse.sparse_tasks`: a
@@ -39,7 +46,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from robot_ik.errors import ConfigError, InputError
 from robot_ik.ik import PoseTask, PositionTask, Task, build_problem, solve_problem
@@ -50,7 +57,13 @@ from robot_ik.ik.collision import (
     pairs_between,
 )
 from robot_ik.retarget.calibrate import headings, up_axis_matrix, yaw_matrix
-from robot_ik.retarget.sparse import POSTURE_WEIGHT, TemporalInputs, sparse_tasks
+from robot_ik.retarget.sparse import (
+    MATCH_WEIGHT,
+    POSTURE_WEIGHT,
+    STYLE_WEIGHT,
+    TemporalInputs,
+    sparse_tasks,
+)
 from robot_ik.robot import Robot
 from robot_ik.rotations import matrix_to_quat, quat_to_matrix
 from robot_ik.stream.frame import loose_name
@@ -117,6 +130,11 @@ class TrackedPointsTargeter:
             ``[collision] enabled``).
         posture_weight: weight of the rest-pose posture task of the untracked body
             when there is no prior (default: sparse tracking's).
+        style_weight: weight of the prior's task against the points.
+        match_weight: weight of the prior's point matching relative to ``style_weight``.
+        reference_q: ``(nq,)`` the robot pose that stands for the reference frame
+            (default: the retargeter's solve of a reference frame with the whole
+            skeleton, else the mapping's reference pose).
 
     A point is found in a frame by the keypoint's human names (the mapping's), or the
     keypoint's own name, ignoring case and ``_`` (``left_hand`` finds ``LeftHand``).
@@ -135,6 +153,9 @@ class TrackedPointsTargeter:
         pos_tol: float = 1e-4,
         collisions: bool | None = None,
         posture_weight: float = POSTURE_WEIGHT,
+        style_weight: float = STYLE_WEIGHT,
+        match_weight: float = MATCH_WEIGHT,
+        reference_q: ArrayLike | None = None,
     ) -> None:
         if not points:
             raise InputError("no tracked points; give e.g. sparse_frames(mapping, 'head,hands')")
@@ -144,7 +165,10 @@ class TrackedPointsTargeter:
         self.prior = prior
         self.pos_tol = float(pos_tol)
         self.posture_weight = float(posture_weight)
+        self.style_weight, self.match_weight = float(style_weight), float(match_weight)
         self.q_ref = robot.names_to_q(mapping.reference_q)
+        self._given_reference_q = reference_q is not None
+        self.reference_q = self._checked_pose(reference_q)
         self._robot_pos, self._robot_rot = self._robot_reference()
         self.reference: PointReference | None = None
         self._cols: tuple[tuple[str, ...], NDArray[np.intp]] | None = None
@@ -156,11 +180,23 @@ class TrackedPointsTargeter:
         if reference is not None:
             self._calibrate(reference)
 
+    def _checked_pose(self, q: ArrayLike | None) -> FloatArray:
+        """``q`` as a finite ``(nq,)`` pose (the mapping's reference pose for None)."""
+        if q is None:
+            return self.q_ref.copy()
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.robot.nq,) or not np.isfinite(arr).all():
+            raise InputError(
+                f"reference_q must be {self.robot.nq} finite numbers (a configuration of "
+                f"{self.robot.name}); got shape {arr.shape}"
+            )
+        return arr.copy()
+
     def _robot_reference(self) -> tuple[FloatArray, FloatArray]:
         pos = np.zeros((len(self.keypoints), 3))
         rot = np.zeros((len(self.keypoints), 3, 3))
         for k, kp in enumerate(self.keypoints):
-            T = self.robot.frame_transform(self.q_ref, kp.frame)
+            T = self.robot.frame_transform(self.reference_q, kp.frame)
             rot[k] = T[:3, :3]
             pos[k] = T[:3, 3] + (T[:3, :3] @ np.asarray(kp.offset) if kp.offset else 0.0)
         return pos, rot
@@ -214,6 +250,9 @@ class TrackedPointsTargeter:
     # ---------------------------------------------------------- calibration
     def _calibrate(self, frame: StreamFrame) -> None:
         """Take ``frame`` as the reference and build the IK problem."""
+        if not self._given_reference_q and _has_skeleton(self.mapping, frame):
+            self.reference_q = retargeted_reference(self.robot, self.mapping, frame)
+            self._robot_pos, self._robot_rot = self._robot_reference()
         cols = self._columns(frame)
         pos = np.asarray(frame.positions)[cols]
         has = np.asarray(frame.has_quaternion)[cols]
@@ -288,7 +327,12 @@ class TrackedPointsTargeter:
         # sparse_tasks reads only the calibration's rest pose.
         rest = cast("Calibration", _RestPose(self.q_ref))
         body: list[Task] = sparse_tasks(
-            self.robot, rest, prior=self.prior, posture_weight=self.posture_weight
+            self.robot,
+            rest,
+            prior=self.prior,
+            posture_weight=self.posture_weight,
+            style_weight=self.style_weight,
+            match_weight=self.match_weight,
         )
         # a style prior's temporal parts see each frame's targets and pose (sparse.py)
         self._temporal = TemporalInputs.of(body, [kp.frame for kp in self.keypoints])
@@ -334,7 +378,7 @@ class TrackedPointsTargeter:
             else:
                 task.set_target(P[k])
         first = self._q is None
-        q0 = self.q_ref if self._q is None else self._q
+        q0 = self.reference_q if self._q is None else self._q
         if self.collision_task is not None:
             self.robot.forward(q0)
             self.collision_task.select(self.robot, reach=0.05 if first else 0.03)
@@ -350,6 +394,43 @@ class TrackedPointsTargeter:
         self._temporal.after(self.robot, self._q)
         self.last_error = float(res.position_error)
         return self._q.copy(), self.last_error
+
+
+def _has_skeleton(mapping: RetargetMap, frame: StreamFrame) -> bool:
+    """Whether ``frame`` carries every capture point ``mapping`` reads."""
+    try:
+        mapping.resolve(frame.names)
+    except ConfigError:
+        return False
+    return True
+
+
+def retargeted_reference(robot: Robot, mapping: RetargetMap, frame: StreamFrame) -> FloatArray:
+    """``(nq,)`` the retargeter's pose for a whole-skeleton frame, calibrated on that
+    frame as its reference (``calibrate(reference="first")``: the frame is a T-pose
+    when the robot's reference pose is one).
+
+    Raises:
+        ConfigError: the frame lacks capture points the mapping reads.
+    """
+    from robot_ik.retarget.calibrate import calibrate
+    from robot_ik.retarget.human import HumanMotion
+    from robot_ik.retarget.retargeter import Retargeter
+
+    rot = None
+    if bool(np.all(frame.has_quaternion)):
+        rot = quat_to_matrix(np.asarray(frame.quaternions))[None]
+    human = HumanMotion(
+        names=frame.names,
+        positions=np.asarray(frame.positions)[None],
+        rotations=rot,
+        frame_time=1.0 / 120.0,
+    )
+    cal = calibrate(robot, mapping, human, reference="first")
+    traj = Retargeter(robot, mapping, cal, filter="none").retarget(human)
+    q = traj.configurations(robot)[0]
+    log.info("tracked points: the reference pose is the retarget of stream frame %d", frame.seq)
+    return np.asarray(q, dtype=float)
 
 
 class SparseTargeter:
@@ -384,12 +465,10 @@ class SparseTargeter:
     def __call__(self, frame: StreamFrame, q_prev: FloatArray) -> tuple[FloatArray, float]:
         """The wanted configuration for ``frame`` and its IK residual [m]."""
         if self.chosen is None:
-            try:
-                self.mapping.resolve(frame.names)
-            except ConfigError:
-                self.chosen = self._make_points()
-                log.info("sparse tracking of the stream's tracked points alone")
-            else:
+            if _has_skeleton(self.mapping, frame):
                 self.chosen = self._make_skeleton()
                 log.info("sparse tracking on the stream's whole skeleton")
+            else:
+                self.chosen = self._make_points()
+                log.info("sparse tracking of the stream's tracked points alone")
         return self.chosen(frame, q_prev)
