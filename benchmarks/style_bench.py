@@ -68,6 +68,10 @@ from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrat
 from robot_ik.retarget.calibrate import Calibration  # noqa: E402
 from robot_ik.retarget.sparse import sparse_tasks  # noqa: E402
 from robot_ik.robot import Robot  # noqa: E402
+from robot_ik.rotations import quat_to_matrix  # noqa: E402
+from robot_ik.stream import StreamFrame  # noqa: E402
+from robot_ik.stream.replay import frames_from_motion  # noqa: E402
+from robot_ik.teleop.tracked_points import TrackedPointsTargeter  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = Path(os.environ.get("ROBOT_IK_DATA", str(REPO.parent / "shared" / "data"))) / "mocap"
@@ -101,6 +105,15 @@ def body_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.array(robot.data.xpos[1:])
 
 
+def base_relative(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Body origins relative to the base: less its position, turned by minus its heading
+    (its tilt stays in)."""
+    R = quat_to_matrix(q[3:7])
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return (body_positions(robot, q) - q[:3]) @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]).T
+
+
 def track(
     robot: Robot, Q: np.ndarray, cal: Calibration, soft: list[Task], *, every: int
 ) -> dict[str, Any]:
@@ -111,7 +124,7 @@ def track(
     prob = build_problem(robot, [*points, *soft], q0=cal.q_ref)
     q = cal.q_ref.copy()
     q[:3] = Q[0, :3]
-    body, reach, times = [], [], []
+    body, rel, reach, times = [], [], [], []
     for i in range(0, len(Q), every):
         P = np.array([robot.frame_pose(Q[i], f)[0] for f in POINTS])
         for t, p in zip(points, P, strict=True):
@@ -124,6 +137,7 @@ def track(
         q = np.array(res.q)
         advance_tasks(soft, robot, q)
         body.append(np.linalg.norm(body_positions(robot, q) - body_positions(robot, Q[i]), axis=1))
+        rel.append(np.linalg.norm(base_relative(robot, q) - base_relative(robot, Q[i]), axis=1))
         reach.append(res.position_error)
     by_body = np.mean(body, axis=0)
     names = [robot.model.body(b).name for b in range(1, robot.model.nbody)]
@@ -134,6 +148,7 @@ def track(
         "by_tenth_mm": [round(1e3 * float(p.mean()), 1) for p in np.array_split(by_frame, 10)],
         "frames": len(body),
         "body_error_mm": 1e3 * float(by_body.mean()),
+        "body_error_base_relative_mm": 1e3 * float(np.mean(rel)),
         "feet_error_mm": 1e3
         * float(np.mean([e for n, e in zip(names, by_body, strict=True) if "ank" in n])),
         "point_error_mm": 1e3 * float(np.mean(reach)),
@@ -172,11 +187,18 @@ class Setting:
             out += f" wm={self.match_weight} k={self.match_k} lags={list(self.match_lags)}"
         return out
 
-    def fit(self, robot: Robot, examples: list[np.ndarray], every: int) -> StylePrior | None:
+    def fit(
+        self,
+        robot: Robot,
+        examples: list[np.ndarray],
+        every: int,
+        *,
+        frame_time: float | None = None,
+    ) -> StylePrior | None:
         base = self.method.split("+")[0]
         if base == "plain":
             return None
-        temporal: dict[str, Any] = {"frame_step": every}
+        temporal: dict[str, Any] = {"frame_step": every, "frame_time": frame_time}
         if self.method.endswith("+lds"):
             temporal |= {"dynamics_order": 2, "process_noise": self.process_noise}
         if self.method.endswith("+match"):
@@ -405,6 +427,162 @@ def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -
     return out
 
 
+TELEOP_METHODS = ("plain", "pca", "sgplvm", "pca+match")
+
+
+def streamed_points(motion: Motion) -> tuple[Any, Any]:
+    """The clip's frames with the whole skeleton, and with only the head and hands (what
+    ``robot-ik stream --only`` sends; the joints the op3 mapping reads for them)."""
+    full = frames_from_motion(motion)
+    mapping = bundled_mapping("op3")
+    names = [next(h for h in mapping.keypoint(p).human if h in full.names) for p in POINTS]
+    return full, full.only(names)
+
+
+def teleop_track(
+    robot: Robot,
+    frames: list[StreamFrame],
+    Q: np.ndarray,
+    setting: Setting,
+    prior: StylePrior | None,
+    *,
+    reference: StreamFrame | None,
+    reference_q: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Follow a stream of the three points through the tracked-points targeter (in
+    process, every frame, as ``robot-ik teleop --sparse head,hands`` does); errors of
+    every body origin relative to the base against ``Q``."""
+    if setting.method == "plain":
+        weights = {"posture_weight": setting.weight}
+    else:
+        weights = {"style_weight": setting.weight, "match_weight": setting.match_weight}
+    targeter = TrackedPointsTargeter(
+        robot.copy(),
+        bundled_mapping(robot.name),
+        POINTS,
+        prior=prior,
+        reference=reference,
+        reference_q=reference_q,
+        **weights,
+    )
+    rel, reach, times = [], [], []
+    q: np.ndarray | None = None
+    for frame, q_true in zip(frames, Q, strict=True):
+        t0 = time.perf_counter()
+        q, err = targeter(frame, q)
+        times.append(time.perf_counter() - t0)
+        rel.append(np.linalg.norm(base_relative(robot, q) - base_relative(robot, q_true), axis=1))
+        reach.append(err)
+    return {
+        "frames": len(rel),
+        "body_error_base_relative_mm": 1e3 * float(np.mean(rel)),
+        "point_error_max_mm": 1e3 * float(np.max(reach)),
+        "solve_median_ms": 1e3 * float(np.median(times[1:])),
+        "solve_p90_ms": 1e3 * float(np.percentile(times[1:], 90)),
+    }
+
+
+def teleop_evaluate(
+    robot: Robot,
+    grid: tuple[Setting, ...],
+    examples: list[np.ndarray],
+    frames: list[StreamFrame],
+    Q: np.ndarray,
+    *,
+    frame_time: float,
+    reference: StreamFrame | None,
+    reference_q: np.ndarray | None = None,
+) -> dict[str, dict[str, Any]]:
+    """:func:`teleop_track` at every setting of ``grid`` (priors of ``examples``, whose
+    frame period is ``frame_time`` [s])."""
+    priors: dict[tuple[object, ...], StylePrior | None] = {}
+    out = {}
+    for s in grid:
+        if s.prior_key() not in priors:
+            # a stream of every frame; the lags as times (learn-prior's default)
+            priors[s.prior_key()] = s.fit(robot, examples, 1, frame_time=frame_time)
+        out[s.key] = teleop_track(
+            robot,
+            frames,
+            Q,
+            s,
+            priors[s.prior_key()],
+            reference=reference,
+            reference_q=reference_q,
+        )
+    return out
+
+
+def teleop_cross_validate(
+    robot: Robot, grid: tuple[Setting, ...], train: Motion, Q: np.ndarray, Qm: np.ndarray
+) -> dict[str, float]:
+    """Mean error [mm] per setting over ``CV_FOLDS`` held-out parts of the training clip,
+    each streamed from its first frame (the whole skeleton of that frame and the full
+    retarget's pose there as the reference: a part starts mid-walk, not in a T-pose)."""
+    full, points = streamed_points(train)
+    cuts = np.linspace(0, len(Q), CV_FOLDS + 1).astype(int)
+    errors: dict[str, list[float]] = {s.key: [] for s in grid}
+    for a, b in itertools.pairwise(cuts):
+        clips = [c for c in (Q[:a], Q[b:], Qm[:a], Qm[b:]) if len(c)]
+        runs = teleop_evaluate(
+            robot,
+            grid,
+            clips,
+            list(points[a:b]),
+            Q[a:b],
+            frame_time=train.frame_time,
+            reference=full[a],
+            reference_q=Q[a],
+        )
+        for k, r in runs.items():
+            errors[k].append(r["body_error_base_relative_mm"])
+    return {k: float(np.mean(v)) for k, v in errors.items()}
+
+
+def teleop_case(*, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, Any]:
+    """The teleop path: the test clip's head and hands as ``robot-ik stream --only`` sends
+    them, followed by :class:`TrackedPointsTargeter` with the test clip's first frame
+    (whole skeleton, ``--calibrate-from CLIP``) as the reference; beside it the same
+    setting with the stream's own first frame as the reference (the robot's reference
+    pose: what the stream alone gives)."""
+    robot = Robot.load("op3")
+    train = read_bvh(DATA / train_clip)
+    Q = full_retarget(robot, train)[0]
+    Qm = full_retarget(robot, mirror_motion(train))[0]
+    test = read_bvh(DATA / test_clip)
+    Qte = full_retarget(robot, test)[0]
+    full, stream = streamed_points(test)
+    frames = list(stream)
+    out: dict[str, Any] = {"train": train_clip, "test": test_clip, "stream_hz": full.rate}
+    for name in TELEOP_METHODS:
+        grid = GRIDS[name]
+        cv = teleop_cross_validate(robot, grid, train, Q, Qm)
+        chosen = next(s for s in grid if s.key == min(cv, key=lambda k: cv[k]))
+        runs = teleop_evaluate(
+            robot, grid, [Q, Qm], frames, Qte, frame_time=train.frame_time, reference=full[0]
+        )
+        prior = chosen.fit(robot, [Q, Qm], 1, frame_time=train.frame_time)
+        bare = teleop_track(robot, frames, Qte, chosen, prior, reference=None)
+        out[name] = runs[chosen.key] | {
+            "setting": chosen.key,
+            "stream_reference": bare,
+            "cv_error_mm_by_setting": cv,
+            "test_error_mm_by_setting": {
+                k: r["body_error_base_relative_mm"] for k, r in runs.items()
+            },
+            "best_in_hindsight": min(runs, key=lambda k: runs[k]["body_error_base_relative_mm"]),
+        }
+    plain = out["plain"]
+    for name in TELEOP_METHODS[1:]:
+        e = out[name]
+        e["ratio"] = e["body_error_base_relative_mm"] / plain["body_error_base_relative_mm"]
+        e["stream_reference"]["ratio"] = (
+            e["stream_reference"]["body_error_base_relative_mm"]
+            / plain["stream_reference"]["body_error_base_relative_mm"]
+        )
+    return out
+
+
 def drag_case() -> dict[str, Any]:
     """Drag the right hand of a walk frame of the human figure 10 cm forward."""
     motion = read_bvh(DATA / TEST)
@@ -457,9 +635,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--every", type=int, default=2, help="track every N-th test frame")
     ap.add_argument("--bundle", action="store_true", help="write the bundled op3 prior")
+    ap.add_argument(
+        "--teleop-only", action="store_true", help="print the teleop case only (no results file)"
+    )
     args = ap.parse_args()
     if args.bundle:
         bundle()
+        return
+    if args.teleop_only:
+        print(json.dumps(teleop_case(), indent=2))
         return
     res = {
         "machine": platform.processor() or platform.machine(),
@@ -467,6 +651,7 @@ def main() -> None:
         # the same with the clips' roles swapped: a short walk teaches a prior for a clip
         # that also starts and stops
         "sparse_reverse": sparse_case(args.every, train_clip=TEST, test_clip=TRAIN),
+        "teleop": teleop_case(),
         "drag": drag_case(),
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)

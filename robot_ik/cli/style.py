@@ -8,10 +8,12 @@ import json
 import time
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from robot_ik.errors import InputError
 
 if TYPE_CHECKING:
-    pass
+    from robot_ik.retarget.trajectory import Trajectory
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -99,6 +101,7 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         match_frames=match_frames,
         match_lags=match_lags,
         match_k=match_k,
+        frame_time=_frame_time(trajs, int(args.every)),
     )
     seconds = time.perf_counter() - t0
     out = prior.save(args.out)
@@ -114,6 +117,14 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
     }
     print_summary(summary, as_json=args.json)
     return 0
+
+
+def _frame_time(trajs: list[Trajectory], every: int) -> float | None:
+    """The examples' frame period [s]: the median step of the trajectories'
+    timestamps times ``every`` (None when no trajectory has two frames)."""
+    steps = np.concatenate([np.diff(np.asarray(t.timestamps, dtype=float)) for t in trajs])
+    steps = steps[np.isfinite(steps) & (steps > 0)]
+    return float(np.median(steps)) * every if len(steps) else None
 
 
 def _match_options(args: argparse.Namespace) -> tuple[list[str], list[int], int]:

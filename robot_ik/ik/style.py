@@ -564,20 +564,34 @@ when the matching's residual covariance is estimated."""
 
 
 def _point_features(history: Sequence[FloatArray], lags: Sequence[int]) -> FloatArray:
-    """Features of tracked points (F,): with the current points ``P = history[-1]``
-    (K, 3) [m], in a heading frame whose lateral axis is the horizontal part of
-    ``P[1] - P[2]`` (the hands), the points relative to ``P[0]`` (the head), ``P[0]``'s
-    height, and the points ``lag`` frames back relative to the current ``P[0]`` (the
-    oldest frame there is where the history is shorter)."""
-    P = history[-1]
+    """:func:`_window_features` of the current points ``history[-1]`` and those ``lag``
+    frames back (the oldest frame there is where the history is shorter)."""
+    n = len(history)
+    return _window_features(history[-1], [history[max(n - 1 - g, 0)] for g in lags])
+
+
+def _window_features(P: FloatArray, lagged: Sequence[FloatArray]) -> FloatArray:
+    """Features of tracked points (F,): with the current points ``P`` (K, 3) [m], in a
+    heading frame whose lateral axis is the horizontal part of ``P[1] - P[2]`` (the
+    hands), the points relative to ``P[0]`` (the head), ``P[0]``'s height, and each of
+    the earlier points ``lagged`` relative to the current ``P[0]``."""
     lat = np.array([P[1, 0] - P[2, 0], P[1, 1] - P[2, 1], 0.0])
     n = float(np.linalg.norm(lat))
     lat = lat / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
     R = np.array([[lat[1], -lat[0], 0.0], lat, [0.0, 0.0, 1.0]])  # rows: forward, lateral, up
     out = [((P[1:] - P[0]) @ R.T).ravel(), P[0, 2:3]]
-    for g in lags:
-        out.append(((history[max(len(history) - 1 - g, 0)] - P[0]) @ R.T).ravel())
+    out += [((L - P[0]) @ R.T).ravel() for L in lagged]
     return np.concatenate(out)
+
+
+def _nearest_before(times: Sequence[float], t: float) -> int:
+    """Index of the time in ``times`` (non-decreasing) nearest ``t``; 0 before the first."""
+    i = int(np.searchsorted(np.asarray(times), t))
+    if i == 0:
+        return 0
+    if i == len(times) or t - times[i - 1] <= times[i] - t:
+        return i - 1
+    return i
 
 
 @dataclass(frozen=True)
@@ -586,7 +600,11 @@ class _PointMatch:
     whose point features (:func:`_point_features`, standardized) are nearest, as the
     mean of a Gaussian ``y ~ N(ŷ, S)`` with the examples' residual covariance ``S`` (the
     nearest-neighbour control of Chai & Hodgins 2005, "Performance animation from
-    low-dimensional control signals"). The residual is ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``."""
+    low-dimensional control signals"). The residual is ``L⁻¹ (y - ŷ)``, ``S = L Lᵀ``.
+
+    With the examples' frame period ``frame_time`` [s] (0: unknown) the lags are also
+    times, ``lag · step · frame_time`` [s] back, so a stream at another rate than the
+    tracked frames the fit assumed compares the same window (:meth:`predict_at`)."""
 
     frames: tuple[str, ...]  # the tracked points' robot frames, head first, then the hands
     lags: tuple[int, ...]  # [tracked frames]
@@ -598,6 +616,14 @@ class _PointMatch:
     Y: FloatArray  # (N, D) the examples' pose features
     noise: FloatArray  # (D, D) S
     whiten: FloatArray = field(repr=False)  # (D, D) L⁻¹
+    frame_time: float = 0.0  # [s] the examples' frame period; 0: lags count frames only
+
+    @property
+    def lag_times(self) -> tuple[float, ...]:
+        """The lags as times back [s] (empty when ``frame_time`` is unknown)."""
+        if self.frame_time <= 0:
+            return ()
+        return tuple(g * self.step * self.frame_time for g in self.lags)
 
     @property
     def dim(self) -> int:
@@ -619,7 +645,16 @@ class _PointMatch:
 
     def predict(self, history: Sequence[FloatArray]) -> FloatArray:
         """``ŷ`` (D,) from the tracked points of the last frames, newest last."""
-        x = (_point_features(history, self.lags) - self.x_mean) / self.x_scale
+        return self._predict(_point_features(history, self.lags))
+
+    def predict_at(self, history: Sequence[FloatArray], times: Sequence[float]) -> FloatArray:
+        """``ŷ`` (D,) from tracked points stamped ``times`` [s] (non-decreasing, newest
+        last): for each lag, the points whose time is nearest that lag back."""
+        lagged = [history[_nearest_before(times, times[-1] - lt)] for lt in self.lag_times]
+        return self._predict(_window_features(history[-1], lagged))
+
+    def _predict(self, features: FloatArray) -> FloatArray:
+        x = (features - self.x_mean) / self.x_scale
         return np.asarray(self.Y[self.neighbours(x)].mean(axis=0))
 
     def residual(self, y: FloatArray, pred: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -636,6 +671,7 @@ def _match_model(
     x_scale: FloatArray,
     Y: FloatArray,
     noise: FloatArray,
+    frame_time: float = 0.0,
 ) -> _PointMatch:
     whiten = np.linalg.inv(np.linalg.cholesky(noise))
     return _PointMatch(
@@ -649,6 +685,7 @@ def _match_model(
         Y,
         noise,
         whiten,
+        float(frame_time),
     )
 
 
@@ -662,6 +699,7 @@ def _fit_match(
     step: int,
     k: int,
     floor: float,
+    frame_time: float = 0.0,
 ) -> _PointMatch:
     """The matching model of the example clips (configurations and their features)."""
     if len(frames) < 3:
@@ -691,7 +729,7 @@ def _fit_match(
         E.append(Y[i] - Y[m.neighbours(m.X[i], exclude=near)].mean(axis=0))
     Ea = np.array(E)
     noise = Ea.T @ Ea / len(Ea) + floor * np.eye(Y.shape[1])
-    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise)
+    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise, frame_time)
 
 
 # ----------------------------------------------------------------- the prior
@@ -754,6 +792,7 @@ class StylePrior:
         match_frames: Sequence[str] = (),
         match_lags: Sequence[int] = (),
         match_k: int = 10,
+        frame_time: float | None = None,
     ) -> StylePrior:
         """Learn a prior from example poses.
 
@@ -788,6 +827,11 @@ class StylePrior:
             match_lags: tracked frames back (``frame_step`` example frames each)
                 whose points the matching also compares.
             match_k: examples averaged by the matching.
+            frame_time: the examples' frame period [s]. With it the matching's lags
+                are times (``lag · frame_step · frame_time`` back), and a
+                :class:`StyleTask` given each tracked frame's timestamp
+                (:meth:`StyleTask.observe`) compares the same window at any stream
+                rate; without it the lags count tracked frames.
 
         Raises:
             InputError: bad examples, too few of them, an unknown method or joint.
@@ -796,6 +840,8 @@ class StylePrior:
             raise InputError(
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
+        if frame_time is not None and not (math.isfinite(frame_time) and frame_time > 0):
+            raise InputError(f"frame_time must be a positive number [s]; got {frame_time!r}")
         clips = _clips(examples, robot)
         prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
         feats = prior._features(robot)
@@ -821,6 +867,7 @@ class StylePrior:
                 step=frame_step,
                 k=match_k,
                 floor=min_variance,
+                frame_time=frame_time or 0.0,
             )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
@@ -929,16 +976,22 @@ class StylePrior:
         """The robot frames of the tracked points the matching reads (empty: none)."""
         return () if self._match is None else self._match.frames
 
-    def match_pose(self, points: Sequence[ArrayLike]) -> FloatArray:
+    def match_pose(
+        self, points: Sequence[ArrayLike], *, times: Sequence[float] | None = None
+    ) -> FloatArray:
         """The matching's pose features ŷ (D,): the mean features of the examples
         whose tracked points over the last frames look most like ``points``.
 
         Args:
             points: the tracked points of the last frames, oldest first, each (K, 3)
                 [m] in :attr:`match_frames` order, in the robot's world (z up).
+            times: their timestamps [s], non-decreasing. With a prior fitted with
+                ``frame_time`` the lags are then times back (the points nearest each);
+                otherwise (or without ``times``) the lags count the given frames.
 
         Raises:
-            InputError: the prior has no matching, or points of another shape.
+            InputError: the prior has no matching, points of another shape, or times
+                that are not finite, not one per frame of points, or decrease.
         """
         m = self._match
         if m is None:
@@ -954,7 +1007,15 @@ class StylePrior:
             )
         if not all(np.isfinite(p).all() for p in hist):
             raise InputError("tracked points contain NaN or inf; every value must be finite")
-        return m.predict(hist)
+        if times is None or not m.lag_times:
+            return m.predict(hist)
+        ts = np.asarray(times, dtype=float)
+        if ts.shape != (len(hist),) or not np.isfinite(ts).all() or np.any(np.diff(ts) < 0):
+            raise InputError(
+                f"times must be {len(hist)} finite, non-decreasing timestamps [s] (one per "
+                f"frame of points); got {np.asarray(times).tolist()!r}"
+            )
+        return m.predict_at(hist, ts.tolist())
 
     def _dynamics_or_raise(self) -> _Dynamics:
         if self._dynamics is None:
@@ -1040,6 +1101,7 @@ class StylePrior:
                 "match_x_scale": mt.x_scale,
                 "match_Y": mt.Y,
                 "match_noise": mt.noise,
+                "match_frame_time": np.array(mt.frame_time),
             }
         with p.open("wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
@@ -1096,6 +1158,7 @@ class StylePrior:
                 data["match_x_scale"],
                 data["match_Y"],
                 data["match_noise"],
+                float(data["match_frame_time"]) if "match_frame_time" in data else 0.0,
             )
         return cls(
             method,  # type: ignore[arg-type]
@@ -1226,6 +1289,7 @@ class StyleTask(WriterTask):
         self._history: list[FloatArray] = []  # latents of the last frames, newest last
         self._pred: FloatArray | None = None  # the dynamics' prediction from _history
         self._points: list[FloatArray] = []  # tracked points of the last frames
+        self._times: list[float] = []  # their timestamps [s] (empty: not stamped)
         self._match_pred: FloatArray | None = None  # the matching's ŷ from _points
         # the temporal parts that have rows (fixed: the task's dim must not change)
         d, m = prior._dynamics, prior._match
@@ -1237,19 +1301,36 @@ class StyleTask(WriterTask):
         d, m = self._dyn, self._mat
         return self.prior.residual_dim + (0 if d is None else d.dim) + (0 if m is None else m.dim)
 
-    def observe(self, points: ArrayLike) -> None:
+    def observe(self, points: ArrayLike, *, t: float | None = None) -> None:
         """The tracked points (K, 3) [m] of the frame about to be solved, in the order of
         :attr:`StylePrior.match_frames` (no effect without point matching).
 
+        Args:
+            points: the frame's tracked points.
+            t: the frame's timestamp [s]. With it (every frame) and a prior fitted with
+                ``frame_time``, the matching's lags are times back, whatever the
+                stream's rate; without it they count observed frames.
+
         Raises:
-            InputError: points of another shape, or not finite.
+            InputError: points of another shape, or not finite; a timestamp that is not
+                finite or earlier than the last one.
         """
         m = self._mat
         if m is None:
             return
-        hist = [*self._points, np.asarray(points, dtype=float)][-m.depth :]
-        self._match_pred = self.prior.match_pose(hist)
-        self._points = hist
+        P = np.asarray(points, dtype=float)
+        if t is None or not m.lag_times:
+            hist = [*self._points, P][-m.depth :]
+            self._match_pred = self.prior.match_pose(hist)
+            self._points, self._times = hist, []
+            return
+        if len(self._times) != len(self._points):  # the earlier frames were not stamped
+            self._points = []
+        times, hist = [*self._times, float(t)], [*self._points, P]
+        self._match_pred = self.prior.match_pose(hist, times=times)
+        # keep the newest frame at or before the longest lag back, and the ones after it
+        start = max(0, int(np.searchsorted(times, times[-1] - max(m.lag_times), "right")) - 1)
+        self._points, self._times = hist[start:], times[start:]
 
     def advance(self, robot: Robot, q: ArrayLike) -> None:
         """Take ``q`` (nq,) as the pose of the frame just tracked: the next solves'
@@ -1263,7 +1344,7 @@ class StyleTask(WriterTask):
     def reset(self) -> None:
         """Forget the tracked frames (a new sequence starts) and the latent warm start."""
         self._history, self._pred = [], None
-        self._points, self._match_pred = [], None
+        self._points, self._times, self._match_pred = [], [], None
         self._latent = _LatentState()
 
     def bind(self, robot: Robot) -> None:
@@ -1309,12 +1390,13 @@ class StyleTask(WriterTask):
         return write
 
 
-def observe_tasks(tasks: Sequence[Task], points: ArrayLike) -> None:
+def observe_tasks(tasks: Sequence[Task], points: ArrayLike, *, t: float | None = None) -> None:
     """Call :meth:`StyleTask.observe` of every style task among ``tasks`` with the
-    tracked points (K, 3) [m] of the frame about to be solved."""
-    for t in tasks:
-        if isinstance(t, StyleTask):
-            t.observe(points)
+    tracked points (K, 3) [m] of the frame about to be solved (and its timestamp ``t``
+    [s], if known)."""
+    for task in tasks:
+        if isinstance(task, StyleTask):
+            task.observe(points, t=t)
 
 
 def advance_tasks(tasks: Sequence[Task], robot: Robot, q: ArrayLike) -> None:

@@ -143,13 +143,14 @@ class TemporalInputs:
             )
         return cls(style, tuple(cols))
 
-    def before(self, targets: ArrayLike) -> None:
+    def before(self, targets: ArrayLike, *, t: float | None = None) -> None:
         """The frame's target positions (N, 3) [m] (one row per target column), before
-        its solve."""
+        its solve, and its timestamp ``t`` [s] if known (a matching's lags are then
+        times back; :meth:`~robot_ik.ik.StyleTask.observe`)."""
         P = np.asarray(targets, dtype=float)
-        for t, c in zip(self.tasks, self.columns, strict=True):
+        for task, c in zip(self.tasks, self.columns, strict=True):
             if c is not None:
-                t.observe(P[c])
+                task.observe(P[c], t=t)
 
     def after(self, robot: Robot, q: ArrayLike) -> None:
         """The frame's final pose ``q`` (nq,), after its solve."""

@@ -383,7 +383,7 @@ class TrackedPointsTargeter:
             self.robot.forward(q0)
             self.collision_task.select(self.robot, reach=0.05 if first else 0.03)
         self._problem.q0 = q0
-        self._temporal.before(P)
+        self._temporal.before(P, t=float(frame.timestamp))
         res = solve_problem(
             self._problem,
             method=self.mapping.method,
