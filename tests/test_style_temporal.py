@@ -320,3 +320,89 @@ def test_a_weight_set_to_zero_after_the_problem_is_built_zeroes_its_rows() -> No
     assert task.dim == dim and np.isfinite(res.q).all()
     e = task.compute_error(robot, res.q)
     assert np.abs(e[prior.residual_dim :]).max() == 0.0
+
+
+def _figure_at(robot: Robot, t: float) -> np.ndarray:
+    """The figure's pose at time ``t`` [s] of a smooth, noise-free motion."""
+    s, c = np.sin(15.0 * t), np.cos(15.0 * t)
+    dq = np.zeros(robot.nv)
+    dq[:3] = [t, 0.0, 0.9 + 0.05 * s]
+    dq[3:6] = [0.1 * s, 0.05, 0.0]
+    dq[6:9] = [0.4 * s, 0.6 * c + 0.2, -0.3 * s]
+    dq[9] = 0.8 + 0.5 * s
+    return robot.integrate(robot.q_neutral, dq)
+
+
+def _rate_prior(robot: Robot, *, frame_time: float | None) -> StylePrior:
+    """A matching prior of the smooth motion sampled every 0.01 s, lags 0.02 and 0.06 s."""
+    walk = np.array([_figure_at(robot, 0.01 * k) for k in range(80)])
+    return StylePrior.fit(
+        walk,
+        robot=robot,
+        match_frames=MATCH_FRAMES,
+        match_lags=(1, 3),
+        frame_step=2,
+        match_k=3,
+        frame_time=frame_time,
+    )
+
+
+def _streamed_rows(
+    robot: Robot, prior: StylePrior, period: float, end: float, *, stamped: bool
+) -> np.ndarray:
+    """The style task's rows at time ``end`` [s] after observing the motion's points
+    every ``period`` [s] from 0 (with their timestamps or without)."""
+    task = StyleTask(prior)
+    for k in range(round(end / period) + 1):
+        q = _figure_at(robot, k * period)
+        task.observe(_points(robot, q), t=k * period if stamped else None)
+    return task.compute_error(robot, _figure_at(robot, end))
+
+
+@pytest.mark.parametrize("period", [0.005, 0.01, 0.02])
+@settings(max_examples=10, deadline=None)
+@given(n=st.integers(4, 30))
+def test_time_based_lags_see_the_same_window_at_any_stream_rate(period: float, n: int) -> None:
+    """With the examples' frame period known, the matching's lags are times: a stream
+    of the same motion at 50, 100 or 200 Hz gives the same rows at the same instant."""
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _rate_prior(robot, frame_time=0.01)
+    end = 0.02 * n
+    want = _streamed_rows(robot, prior, 0.02, end, stamped=True)
+    assert np.allclose(_streamed_rows(robot, prior, period, end, stamped=True), want)
+
+
+def test_lags_that_count_frames_shift_with_the_stream_rate() -> None:
+    """Regression: the lags counted tracked frames, so a 200 Hz stream of a prior meant
+    for 50 Hz compared a window a quarter as long; without timestamps they still do."""
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _rate_prior(robot, frame_time=0.01)
+    differ = [
+        not np.allclose(
+            _streamed_rows(robot, prior, 0.005, 0.02 * n, stamped=False),
+            _streamed_rows(robot, prior, 0.02, 0.02 * n, stamped=True),
+        )
+        for n in range(4, 30)
+    ]
+    assert sum(differ) >= 5, differ
+
+
+def test_time_based_lags_survive_save_load_and_refuse_bad_times(tmp_path: Path) -> None:
+    robot = Robot.from_xml_string(FIGURE)
+    prior = _rate_prior(robot, frame_time=0.01)
+    back = StylePrior.load(prior.save(tmp_path / "rate.npz"))
+    a = _streamed_rows(robot, prior, 0.005, 0.3, stamped=True)
+    assert np.array_equal(_streamed_rows(robot, back, 0.005, 0.3, stamped=True), a)
+    hist = [_points(robot, _figure_at(robot, 0.01 * k)) for k in range(3)]
+    with pytest.raises(InputError, match="non-decreasing timestamps"):
+        prior.match_pose(hist, times=[0.0, 0.02, 0.01])
+    with pytest.raises(InputError, match="one per frame"):
+        prior.match_pose(hist, times=[0.0, 0.01])
+    task = StyleTask(prior)
+    task.observe(hist[0], t=0.5)
+    with pytest.raises(InputError, match="non-decreasing"):
+        task.observe(hist[1], t=0.4)
+    with pytest.raises(InputError, match="finite"):
+        task.observe(hist[1], t=float("nan"))
+    with pytest.raises(InputError, match="frame_time must be a positive number"):
+        _rate_prior(robot, frame_time=0.0)
