@@ -249,3 +249,72 @@ def test_sender_to_teleop_with_three_points_only(mocap_dir: Path, tmp_path: Path
     swing = np.ptp(r.q[tracking][:, arms], axis=0)
     assert np.all(swing > 0.05), swing  # the arms swing with the walk [rad]
     assert np.all(np.isfinite(r.q))
+
+
+def _base_relative(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Body origins less the base position, turned by minus the base heading [m]."""
+    from robot_ik.rotations import quat_to_matrix
+
+    robot.forward(q)
+    R = quat_to_matrix(q[3:7])
+    c, s = R[0, 0], R[1, 0]
+    n = float(np.hypot(c, s))
+    yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, n]]) / n
+    return (np.array(robot.data.xpos[1:]) - q[:3]) @ yaw.T
+
+
+def test_a_skeleton_reference_lets_a_prior_of_full_retargets_beat_plain_ik(
+    mocap_dir: Path, walk: ClipSource, op3: Robot
+) -> None:
+    """Regression: a prior learned from full retargets made the three-point path worse
+    than plain IK (on 02_01 onto op3, 41.8 mm of body error relative to the base with
+    the matching, 29.8 mm without a prior), because the points started from the robot's
+    own reference pose, not from where the retargeter puts them (the hands 30 mm apart).
+    With the stream's first frame as a whole-skeleton reference (``--calibrate-from``)
+    the matching prior of CMU 131_01 follows 02_01's body better than plain IK."""
+    from robot_ik.ik import StylePrior
+    from robot_ik.mocap.augment import mirror_motion
+    from robot_ik.retarget import HumanMotion, Retargeter, calibrate
+
+    mapping = bundled_mapping("op3")
+    points = sparse_frames(mapping, "head,hands")
+
+    def full(motion: object) -> np.ndarray:
+        human = HumanMotion.from_motion(motion)  # type: ignore[arg-type]
+        cal = calibrate(op3, mapping, human)
+        return Retargeter(op3, mapping, cal).retarget(human).configurations(op3)
+
+    train = read_bvh(mocap_dir / "cmu_131_01_walk_3dsmax.bvh")
+    test = read_bvh(mocap_dir / "cmu_02_01_walk.bvh")
+    truth = full(test)
+    prior = StylePrior.fit(
+        [full(train), full(mirror_motion(train))],
+        robot=op3,
+        variance_kept=0.999,
+        match_frames=points,
+        frame_time=train.frame_time,
+    )
+    skeleton = frames_from_motion(test)[0]
+    errors = {}
+    for name, p, ref in (("plain", None, skeleton), ("prior", prior, skeleton)):
+        targeter = TrackedPointsTargeter(op3.copy(), mapping, points, prior=p, reference=ref)
+        q = op3.q_neutral
+        body = []
+        for k in range(0, 240):
+            q, _ = targeter(walk[k], q)
+            body.append(
+                np.linalg.norm(_base_relative(op3, q) - _base_relative(op3, truth[k]), axis=1)
+            )
+        errors[name] = float(np.mean(body))
+    assert errors["prior"] < 0.8 * errors["plain"], errors
+
+
+def test_a_bad_reference_pose_is_refused(op3: Robot) -> None:
+    mapping = bundled_mapping("op3")
+    points = sparse_frames(mapping, "head,hands")
+    with pytest.raises(InputError, match=r"reference_q must be \d+ finite numbers"):
+        TrackedPointsTargeter(op3.copy(), mapping, points, reference_q=np.zeros(3))
+    bad = op3.q_neutral.copy()
+    bad[8] = np.nan
+    with pytest.raises(InputError, match="finite numbers"):
+        TrackedPointsTargeter(op3.copy(), mapping, points, reference_q=bad)
