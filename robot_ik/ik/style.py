@@ -699,9 +699,11 @@ def _fit_match(
     step: int,
     k: int,
     floor: float,
-    frame_time: float = 0.0,
+    frame_time: float | None = None,
 ) -> _PointMatch:
     """The matching model of the example clips (configurations and their features)."""
+    if frame_time is not None and not (math.isfinite(frame_time) and frame_time > 0):
+        raise InputError(f"frame_time must be a positive number [s]; got {frame_time!r}")
     if len(frames) < 3:
         raise InputError(
             f"point matching needs the head and two hands (3 frames); got {list(frames)}"
@@ -729,7 +731,7 @@ def _fit_match(
         E.append(Y[i] - Y[m.neighbours(m.X[i], exclude=near)].mean(axis=0))
     Ea = np.array(E)
     noise = Ea.T @ Ea / len(Ea) + floor * np.eye(Y.shape[1])
-    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise, frame_time)
+    return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise, frame_time or 0.0)
 
 
 # ----------------------------------------------------------------- the prior
@@ -827,11 +829,10 @@ class StylePrior:
             match_lags: tracked frames back (``frame_step`` example frames each)
                 whose points the matching also compares.
             match_k: examples averaged by the matching.
-            frame_time: the examples' frame period [s]. With it the matching's lags
-                are times (``lag · frame_step · frame_time`` back), and a
-                :class:`StyleTask` given each tracked frame's timestamp
-                (:meth:`StyleTask.observe`) compares the same window at any stream
-                rate; without it the lags count tracked frames.
+            frame_time: the examples' frame period [s]: the matching's lags are then
+                times (``lag · frame_step · frame_time`` back), the same window at any
+                stream rate for a :class:`StyleTask` given each frame's timestamp
+                (:meth:`StyleTask.observe`); without it the lags count tracked frames.
 
         Raises:
             InputError: bad examples, too few of them, an unknown method or joint.
@@ -840,14 +841,9 @@ class StylePrior:
             raise InputError(
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
-        if frame_time is not None and not (math.isfinite(frame_time) and frame_time > 0):
-            raise InputError(f"frame_time must be a positive number [s]; got {frame_time!r}")
         clips = _clips(examples, robot)
         prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
-        feats = prior._features(robot)
-        buf = np.zeros(robot.nv)
-        D = feats.nb + len(feats.dofs)
-        Yc = [np.array([feats.y(robot.model, q, buf) for q in c]).reshape(-1, D) for c in clips]
+        Yc = prior._clip_features(robot, clips)
         Y = np.concatenate(Yc)
         if dynamics_order:
             prior._dynamics = _fit_dynamics(
@@ -867,7 +863,7 @@ class StylePrior:
                 step=frame_step,
                 k=match_k,
                 floor=min_variance,
-                frame_time=frame_time or 0.0,
+                frame_time=frame_time,
             )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
@@ -876,6 +872,13 @@ class StylePrior:
                 Y, latent_dim=latent_dim, active=active, max_iter=max_iter, seed=seed
             )
         return prior
+
+    def _clip_features(self, robot: Robot, clips: list[FloatArray]) -> list[FloatArray]:
+        """The features (F, D) of each clip's configurations."""
+        feats = self._features(robot)
+        buf = np.zeros(robot.nv)
+        D = feats.nb + len(feats.dofs)
+        return [np.array([feats.y(robot.model, q, buf) for q in c]).reshape(-1, D) for c in clips]
 
     @classmethod
     def _unfitted(

@@ -253,6 +253,13 @@ class TrackedPointsTargeter:
         if not self._given_reference_q and _has_skeleton(self.mapping, frame):
             self.reference_q = retargeted_reference(self.robot, self.mapping, frame)
             self._robot_pos, self._robot_rot = self._robot_reference()
+        elif not self._given_reference_q and self.prior is not None:
+            log.warning(
+                "tracked points with a pose prior but no whole-skeleton reference frame: the "
+                "points start from the robot's reference pose, not where the retargeter "
+                "puts them, and a prior of full retargets can do worse than none; give "
+                "the operator's calibration take (teleop --calibrate-from CLIP)"
+            )
         cols = self._columns(frame)
         pos = np.asarray(frame.positions)[cols]
         has = np.asarray(frame.has_quaternion)[cols]
