@@ -318,3 +318,20 @@ def test_a_bad_reference_pose_is_refused(op3: Robot) -> None:
     bad[8] = np.nan
     with pytest.raises(InputError, match="finite numbers"):
         TrackedPointsTargeter(op3.copy(), mapping, points, reference_q=bad)
+
+
+@pytest.mark.parametrize("k", [0, 150, 300])
+def test_a_skeleton_reference_scales_the_points_by_the_arms_in_any_pose(
+    mocap_dir: Path, walk: ClipSource, op3: Robot, k: int
+) -> None:
+    """The distances between the points give the robot's size only in a T-pose (from
+    mid-walk frames of 02_01 they gave 0.78-0.81 against 0.50); with the whole skeleton
+    the scale is the arms' bone lengths, the same from any reference frame, and close to
+    what the T-pose's distances give."""
+    mapping = bundled_mapping("op3")
+    points = sparse_frames(mapping, "head,hands")
+    skeleton = frames_from_motion(read_bvh(mocap_dir / "cmu_02_01_walk.bvh"))
+    t_pose = TrackedPointsTargeter(op3.copy(), mapping, points, reference=walk[0])
+    ref = TrackedPointsTargeter(op3.copy(), mapping, points, reference=skeleton[k]).reference
+    assert ref is not None and t_pose.reference is not None
+    assert ref.scale == pytest.approx(t_pose.reference.scale, rel=0.03)

@@ -11,7 +11,9 @@ turned into the robot's axes and scaled::
 
 with ``A`` the capture-to-robot rotation (the mapping's up axis, then the heading the
 left and right points give at the reference), ``s`` the robot's distances between the
-tracked points over the human's at the reference, ``x^ref`` and ``R^ref`` the keypoints
+tracked points over the human's at the reference (with a whole-skeleton reference, the
+robot's over the human's length of the chains ending at the paired points, the arms: the
+same in a T-pose, and right in any other), ``x^ref`` and ``R^ref`` the keypoints
 in the robot pose that stands for the reference frame and ``Q`` the points'
 orientations. That pose is the mapping's ``[reference] q`` (the operator holds it when
 the stream starts), or, when the reference frame carries the whole skeleton (a
@@ -250,9 +252,13 @@ class TrackedPointsTargeter:
     # ---------------------------------------------------------- calibration
     def _calibrate(self, frame: StreamFrame) -> None:
         """Take ``frame`` as the reference and build the IK problem."""
-        if not self._given_reference_q and _has_skeleton(self.mapping, frame):
-            self.reference_q = retargeted_reference(self.robot, self.mapping, frame)
-            self._robot_pos, self._robot_rot = self._robot_reference()
+        scale = None
+        if _has_skeleton(self.mapping, frame):
+            q, cal = retargeted_reference(self.robot, self.mapping, frame)
+            scale = self._limb_scale(cal)
+            if not self._given_reference_q:
+                self.reference_q = q
+                self._robot_pos, self._robot_rot = self._robot_reference()
         elif not self._given_reference_q and self.prior is not None:
             log.warning(
                 "tracked points with a pose prior but no whole-skeleton reference frame: the "
@@ -269,7 +275,9 @@ class TrackedPointsTargeter:
         oriented = has & np.array([kp.orientation_weight > 0 for kp in self.keypoints])
         U = up_axis_matrix(self.mapping.up_axis)
         A = yaw_matrix(-self._heading(pos @ U.T)) @ U
-        self.reference = PointReference(A, self._scale(pos, U), pos, rot, oriented)
+        if scale is None:
+            scale = self._scale(pos, U)
+        self.reference = PointReference(A, scale, pos, rot, oriented)
         log.info(
             "tracked points %s: reference frame %d, scale %.3f",
             ", ".join(kp.name for kp in self.keypoints),
@@ -278,15 +286,29 @@ class TrackedPointsTargeter:
         )
         self._build_problem()
 
-    def _heading(self, world: FloatArray) -> float:
-        """The human's heading [rad] from the left and right points (0 without a pair)."""
+    def _sided_pairs(self) -> tuple[tuple[int, int], ...]:
+        """Indices ``(left, right)`` of the tracked points that pair up (``l_hand``,
+        ``r_hand``)."""
         sides = [_side(kp.name) for kp in self.keypoints]
-        pairs = tuple(
+        return tuple(
             (i, j)
             for i, (si, ri) in enumerate(sides)
             for j, (sj, rj) in enumerate(sides)
             if si == "l" and sj == "r" and ri == rj
         )
+
+    def _limb_scale(self, cal: Calibration) -> float | None:
+        """Robot over human length of the chains that end at the paired points (the
+        arms, for the hands), from a calibration's bone lengths: what the distances
+        between the points give in a T-pose (their span is the arms' and shoulders'),
+        but in any reference pose. None without such a chain."""
+        ends = {self.keypoints[k].name for pair in self._sided_pairs() for k in pair}
+        scales = [cal.chain_scale[c] for c, kps in self.mapping.chains.items() if kps[-1] in ends]
+        return float(np.mean(scales)) if scales else None
+
+    def _heading(self, world: FloatArray) -> float:
+        """The human's heading [rad] from the left and right points (0 without a pair)."""
+        pairs = self._sided_pairs()
         if not pairs:
             return 0.0
         return float(headings(world[None], pairs)[0])
@@ -412,10 +434,12 @@ def _has_skeleton(mapping: RetargetMap, frame: StreamFrame) -> bool:
     return True
 
 
-def retargeted_reference(robot: Robot, mapping: RetargetMap, frame: StreamFrame) -> FloatArray:
-    """``(nq,)`` the retargeter's pose for a whole-skeleton frame, calibrated on that
-    frame as its reference (``calibrate(reference="first")``: the frame is a T-pose
-    when the robot's reference pose is one).
+def retargeted_reference(
+    robot: Robot, mapping: RetargetMap, frame: StreamFrame
+) -> tuple[FloatArray, Calibration]:
+    """``(nq,)`` the retargeter's pose for a whole-skeleton frame, and the calibration on
+    that frame as its reference (``calibrate(reference="first")``: the frame is a T-pose
+    when the robot's reference pose is one; the bone lengths hold in any pose).
 
     Raises:
         ConfigError: the frame lacks capture points the mapping reads.
@@ -437,7 +461,7 @@ def retargeted_reference(robot: Robot, mapping: RetargetMap, frame: StreamFrame)
     traj = Retargeter(robot, mapping, cal, filter="none").retarget(human)
     q = traj.configurations(robot)[0]
     log.info("tracked points: the reference pose is the retarget of stream frame %d", frame.seq)
-    return np.asarray(q, dtype=float)
+    return np.asarray(q, dtype=float), cal
 
 
 class SparseTargeter:
