@@ -30,9 +30,10 @@ or one given (e.g. from a clip).
 IK tasks: a position (or pose) task per tracked keypoint, and for the rest of the body
 the tasks of :func:`robot_ik.retarget.sparse.sparse_tasks`: a
 :class:`~robot_ik.ik.StylePrior`'s task (Grochow et al. 2004, the most likely pose that
-meets the points) or a rest-pose posture; each frame warm-started from the last. With
-the mapping's ``[collision]`` on, a self-collision distance task keeps the limbs apart
-(the free base left out of it: the limbs make the room), as the retargeter does.
+meets the points) or a posture toward the pose that stands for the reference frame;
+each frame warm-started from the last. With the mapping's ``[collision]`` on, a
+self-collision distance task keeps the limbs apart (the free base left out of it: the
+limbs make the room), as the retargeter does.
 
 :class:`SparseTargeter` picks, on the first frame, between this and the retargeter's
 whole-skeleton sparse tracking, by what the stream carries.
@@ -125,12 +126,13 @@ class TrackedPointsTargeter:
         robot: the follower (a humanoid; its forward kinematics run here).
         mapping: the retarget mapping whose keypoints the points drive.
         points: the tracked keypoints, e.g. ``sparse_frames(mapping, "head,hands")``.
-        prior: a pose prior for the untracked body (default: a rest-pose posture).
+        prior: a pose prior for the untracked body (default: a posture toward the
+            reference pose).
         reference: the reference frame (default: the first frame).
         pos_tol: IK position tolerance [m].
         collisions: avoid self-collisions in the IK (default: the mapping's
             ``[collision] enabled``).
-        posture_weight: weight of the rest-pose posture task of the untracked body
+        posture_weight: weight of the posture task of the untracked body
             when there is no prior (default: sparse tracking's).
         style_weight: weight of the prior's task against the points.
         match_weight: weight of the prior's point matching relative to ``style_weight``.
@@ -353,8 +355,11 @@ class TrackedPointsTargeter:
             else:
                 tasks.append(PositionTask(kp.frame, self._robot_pos[k], weight=w, offset=kp.offset))
         self._tasks = tasks
-        # sparse_tasks reads only the calibration's rest pose.
-        rest = cast("Calibration", _RestPose(self.q_ref))
+        # sparse_tasks reads only the calibration's rest pose: the pose that stands for
+        # the reference frame (plain IK's posture toward the robot's own reference pose
+        # with the points starting from the retargeter's pose fought them: on 02_01,
+        # 33.4 mm of body error at the bench's weight against 26.8)
+        rest = cast("Calibration", _RestPose(self.reference_q))
         body: list[Task] = sparse_tasks(
             self.robot,
             rest,
