@@ -259,6 +259,8 @@ def test_sole_tilt_jacobian_matches_finite_differences(op3: Robot) -> None:
 @settings(max_examples=8, deadline=None)
 @given(pitch=st.floats(-0.25, 0.25), roll=st.floats(-0.2, 0.2))
 @example(pitch=-0.25, roll=0.125)  # found by hypothesis: a 1.2 degree tilt was left
+@example(pitch=0.125, roll=-0.125)  # found by hypothesis: a tilted sole traded for CoM
+@example(pitch=-0.15625, roll=-0.125)  # found by hypothesis: the foot 1.4 cm off its pin
 def test_a_planted_sole_is_laid_flat_and_stays_put(op3: Robot, pitch: float, roll: float) -> None:
     """A planted foot tilted by its ankle (as an IK trading the sole against the legs'
     keypoints leaves it) comes out flat on the floor, where it was."""

@@ -70,7 +70,10 @@ FLIGHT_HEIGHT = 0.02  # [m] the lowest foot above this: no support
 FLAT_TOL = 0.0087  # sin(0.5°): a planted sole tilted less than this is flat
 STEPS = 8  # linearized steps per frame at most (a 16° tilted planted sole needs 6-8)
 MAX_STEP = 0.1  # [rad, m] per dof and step
-REACH_WEIGHT = 100.0  # weight of the CoM rows that no step in the bounds can meet [1/m]
+# Weight of the CoM rows that no step in the bounds can meet [1/m]: a centimetre of CoM
+# weighs three of the feet's pins (weight 10); at 100 the reach step bought a centimetre of
+# CoM with a planted foot 1.2-1.6 cm off its pin (op3, ankle pitch 0.125, roll -0.125).
+REACH_WEIGHT = 30.0
 FLAT_WEIGHT = 10.0  # weight of a planted sole's tilt rows (the feet's position tasks: 10)
 
 __all__ = ["BALANCE_MODES", "BalanceHook", "BalanceMode"]
@@ -276,8 +279,10 @@ class BalanceHook:
         """``q ⊕ t·dq`` for the longest ``t`` in 1, ½, ¼, ... that lowers the merit
         ``‖e‖² + ‖CoM violation · REACH_WEIGHT‖²`` of :meth:`_closest_step`'s problem (its
         rows are linear only near ``q``: a full step can overshoot the polygon and tip the
-        planted soles, and the next closest step then swings back). ``q`` itself when no
-        step lowers it."""
+        planted soles, and the next closest step then swings back) and leaves every planted
+        sole flat (tilted at most :data:`FLAT_TOL`, or no more than it was at ``q``): the
+        merit alone trades a centimetre of CoM for a tilted sole, since the CoM rows weigh
+        more than the tilt rows. ``q`` itself when no step does both."""
         robot = self.robot
 
         def value(e: FloatArray, b: FloatArray) -> float:
@@ -285,13 +290,16 @@ class BalanceHook:
             return float(e @ e) + REACH_WEIGHT**2 * float(v @ v)
 
         best = value(*merit)
+        robot.forward(q)
+        tilt_limit = max(FLAT_TOL, _max_tilt(self._flat_rows(flat)[0]))
         t = 1.0
         for _ in range(6):
             trial = robot.clip_to_limits(robot.integrate(q, t * dq))
             _A, b = self._com_rows(trial, *com)
             e_f, _J = self._flat_rows(flat)
             e, _ = problem.evaluate(trial)
-            if value(np.concatenate([e, FLAT_WEIGHT * e_f]), b) < best:
+            flat_kept = _max_tilt(e_f) <= tilt_limit
+            if flat_kept and value(np.concatenate([e, FLAT_WEIGHT * e_f]), b) < best:
                 return trial
             t *= 0.5
         return q
@@ -386,3 +394,8 @@ class BalanceHook:
             1000 * float(np.abs(ref - p).max(initial=0.0)),
         )
         self.reference = planned
+
+
+def _max_tilt(e_flat: FloatArray) -> float:
+    """The largest tilt [sin] among the planted soles' tilt rows (two per sole)."""
+    return float(np.hypot(e_flat[0::2], e_flat[1::2]).max(initial=0.0))
