@@ -406,3 +406,44 @@ def test_time_based_lags_survive_save_load_and_refuse_bad_times(tmp_path: Path) 
         task.observe(hist[1], t=float("nan"))
     with pytest.raises(InputError, match="frame_time must be a positive number"):
         _rate_prior(robot, frame_time=0.0)
+
+
+def test_retargeter_gives_the_matching_each_frames_time(
+    mocap_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A prior's matching looks its lags back in time: the retargeter hands it each frame's
+    time, ``k / rate`` offline and the stamp given to ``step`` live (it counted frames
+    before, so a clip at another rate than the examples' compared other windows)."""
+    from robot_ik.mocap import read_bvh
+    from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate
+    from robot_ik.retarget.sparse import TemporalInputs, sparse_tasks
+
+    robot = Robot.load("op3")
+    mapping = bundled_mapping("op3")
+    human = HumanMotion.from_motion(read_bvh(mocap_dir / "cmu_02_01_walk.bvh"))
+    cal = calibrate(robot, mapping, human)
+    examples = Retargeter(robot, mapping, cal).retarget(human.slice(0, 60))
+    prior = StylePrior.fit(
+        examples.configurations(robot), robot=robot, match_frames=("head", "l_hand", "r_hand"),
+        match_lags=(2, 4), frame_time=1 / 120,
+    )  # fmt: skip
+    seen: list[float | None] = []
+    original = TemporalInputs.before
+
+    def spy(self: TemporalInputs, targets: np.ndarray, *, t: float | None = None) -> None:
+        seen.append(t)
+        original(self, targets, t=t)
+
+    monkeypatch.setattr(TemporalInputs, "before", spy)
+    tasks = sparse_tasks(robot, cal, prior=prior)  # type: ignore[arg-type]
+    rt = Retargeter(robot, mapping, cal, keypoints=("head", "l_hand", "r_hand"), extra_tasks=tasks)
+    short = human.slice(0, 12)
+    rt.retarget(short)
+    dt = human.frame_time
+    np.testing.assert_allclose(np.array(seen, dtype=float), dt * np.arange(len(seen)), atol=1e-12)
+    assert len(seen) == short.num_frames
+    seen.clear()
+    rt.reset()
+    for k, stamp in enumerate((10.0, 10.02, 10.05)):
+        rt.step(human.positions[k], human.rotations[k], t=stamp)
+    assert seen == [10.0, 10.02, 10.05]

@@ -847,14 +847,15 @@ class Retargeter:
 
     # ---------------------------------------------------------------- solving
     def _solve_frame(
-        self, P: FloatArray, R: FloatArray, dt: float, U: FloatArray | None = None
+        self, P: FloatArray, R: FloatArray, dt: float, U: FloatArray | None = None, *, t: float
     ) -> tuple[FloatArray, int]:
         """IK of one frame's targets: positions ``P``, rotations ``R`` and the person's
-        segment directions ``U`` ``(S, 3)`` (for the direction task); returns ``q`` and
-        the frame's flags."""
+        segment directions ``U`` ``(S, 3)`` (for the direction task), at time ``t`` [s]
+        (a style prior's matching looks its lags back in time); returns ``q`` and the
+        frame's flags."""
         if U is not None and self.direction_task is not None:
             self.direction_task.set_target(U)
-        self._temporal.before(P)
+        self._temporal.before(P, t=t)
         quat = np.empty(4)
         for k, pt in self._pose_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
@@ -862,8 +863,8 @@ class Retargeter:
         if self._stacked_positions is not None:
             self._stacked_positions.set_targets(P[self._stacked_cols])
         else:
-            for k, t in self._pos_tasks:
-                t.set_target(P[k])
+            for k, task in self._pos_tasks:
+                task.set_target(P[k])
         for k, ot in self._ori_tasks:
             mujoco.mju_mat2Quat(quat, R[k].reshape(-1))
             ot.set_target(quat)
@@ -1138,7 +1139,7 @@ class Retargeter:
             human = self._human_feet(pos, self.calibration.ground)
             P, R, flags = self._apply_contacts(P, R, dt, human)
         U = None if self.direction_task is None else self._human_directions(pos)
-        q, f2 = self._solve_frame(P, R, dt, U)
+        q, f2 = self._solve_frame(P, R, dt, U, t=float(t))
         self._t_prev = float(t)
         self.last_flags = Flag(flags | f2)
         self.last_error = self._error(P)
@@ -1259,7 +1260,7 @@ class Retargeter:
             if self.contacts_enabled:
                 P, R, f = self._apply_contacts(P, R, dt, (feet_h[i], feet_xy[i]))
                 contacts[i] = self._contact
-            q, f2 = self._solve_frame(P, R, dt, None if U_all is None else U_all[i])
+            q, f2 = self._solve_frame(P, R, dt, None if U_all is None else U_all[i], t=i * dt)
             Q[i] = q
             reached[i] = self._positions()
             flags[i] = f | f2
