@@ -27,6 +27,11 @@ Reported per protocol:
   the Python calls, the packet code (the templates' packing, checks and parsing,
   timed warm in a tight loop) and the rest (the bus's own Python, retry and
   timer bookkeeping included);
+* two ways to wait, in the bare loop, alternating in blocks: on the port (Linux's
+  terminal wakes a waiter on every receive, VMIN or not: Feetech's 6 status packets
+  are about 6 wake-ups a loop, Dynamixel's one Fast Sync Read reply one) and
+  sleeping on the clock alone until the replies are due, then one check, then on
+  the port for what is missing: rate, CPU and context switches per loop;
 * the turnaround: the median loop time past the wire time (emulator and pty
   latency both ways plus the client's own time between a reply's last byte and
   the next request), for this bus and rustypot;
@@ -323,6 +328,7 @@ def interleaved(
     port = bus._port  # type: ignore[attr-defined]
     ours: list[float] = []
     theirs: list[float] = []
+    switches: dict[str, list[float]] = {"this_bus": [], "rustypot": []}
     rust_failed = 0
     for _ in range(rounds):
         port.stray_input, port.min_read = True, -1
@@ -331,7 +337,9 @@ def interleaved(
         cpu0 = cpu_times()
         for k in range(block):
             teleop(bus, k)
-        ours.append(cpu_figures(cpu0, 1.0, block)["client_cpu_us_per_loop"])
+        figures = cpu_figures(cpu0, 1.0, block)
+        ours.append(figures["client_cpu_us_per_loop"])
+        switches["this_bus"].append(figures["context_switches_per_loop"])
         time.sleep(0.01)  # nothing of the bus's last tick still on the way
         termios.tcflush(port.descriptor(), termios.TCIFLUSH)
         with rustypot.Bus(bus.port, BAUD, 0.05, motors) as rb:
@@ -344,10 +352,13 @@ def interleaved(
                     rb.sync_read_register(IDS, "present_position")
                 except (RuntimeError, OSError, ValueError):
                     failed += 1
-            theirs.append(cpu_figures(cpu0, 1.0, block)["client_cpu_us_per_loop"])
+            figures = cpu_figures(cpu0, 1.0, block)
+            theirs.append(figures["client_cpu_us_per_loop"])
+            switches["rustypot"].append(figures["context_switches_per_loop"])
             rust_failed += failed
     return {"rounds": rounds, "loops_per_block": block, "this_bus_us_per_loop": ours,
             "rustypot_us_per_loop": theirs, "rustypot_failed_loops": rust_failed,
+            "context_switches_per_loop": {k: statistics.median(v) for k, v in switches.items()},
             "median_ratio": statistics.median(ours) / statistics.median(theirs)}  # fmt: skip
 
 
@@ -375,24 +386,74 @@ def io_floor(
     if combined:
         packets = [b"".join(packets)]
     with serial.Serial(path, BAUD, timeout=0) as ser:
-        fd = ser.fd
-        attrs = termios.tcgetattr(fd)
-        attrs[6][termios.VMIN], attrs[6][termios.VTIME] = read.reply_size, 0
-        termios.tcsetattr(fd, termios.TCSANOW, attrs)
-
-        def once() -> bool:
-            for packet in packets:
-                os.write(fd, packet)
-            got = b""
-            while len(got) < read.reply_size and select.select([fd], [], [], wait_s)[0]:
-                got += os.read(fd, 4096)
-            return len(got) == read.reply_size
-
+        once = port_wait(ser.fd, packets, read.reply_size, wait_s=wait_s, sleep_first=False)
         failed = sum(not once() for _ in range(100))  # warm up
         cpu0, t0 = cpu_times(), time.perf_counter()
         failed += sum(not once() for _ in range(loops))
         wall = time.perf_counter() - t0
     return {"rate_hz": loops / wall, **cpu_figures(cpu0, wall, loops), "failed_loops": failed}
+
+
+def port_wait(
+    fd: int, packets: list[bytes], reply_size: int, *, wait_s: float, sleep_first: bool
+) -> Callable[[], bool]:
+    """One bare loop's exchange on ``fd`` (VMIN set to ``reply_size`` here): the
+    packets written, then the replies awaited with ``select`` (timeout ``wait_s``
+    [s]). ``sleep_first``: before that, a sleep on the clock alone until the replies'
+    last byte is due (request and replies at 10 bits a byte), then a check without
+    waiting; only replies not yet in are then awaited on the port. Returns whether
+    all ``reply_size`` bytes came."""
+    attrs = termios.tcgetattr(fd)
+    attrs[6][termios.VMIN], attrs[6][termios.VTIME] = min(255, reply_size), 0
+    termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    wire_s = (sum(len(p) for p in packets) + reply_size) * 10 / BAUD
+
+    def once() -> bool:
+        start = time.monotonic()
+        for packet in packets:
+            os.write(fd, packet)
+        got = b""
+        if sleep_first:
+            time.sleep(max(0.0, start + wire_s - time.monotonic()))
+            if select.select([fd], [], [], 0)[0]:
+                got = os.read(fd, 4096)
+        while len(got) < reply_size and select.select([fd], [], [], wait_s)[0]:
+            got += os.read(fd, 4096)
+        return len(got) == reply_size
+
+    return once
+
+
+def sleep_first_blocks(protocol: str, path: str, loops: int) -> dict[str, Any]:
+    """The bare loop's two ways to wait (:func:`port_wait`), in alternating blocks of
+    ``loops // 6`` (so that both meet the same load): on the port, woken by every
+    chunk of the replies that arrives (Linux's terminal wakes a waiter on each receive
+    even with VMIN at the reply size; Feetech's 6 status packets are 6 receives), and
+    sleeping on the clock until the replies are due first. Both wait on the port with
+    the 5 ms timeout, which does not expire on a healthy bus (a nearer one costs more
+    CPU here, see :func:`io_floor`): what differs is the wake-ups. Rate, client CPU
+    and context switches per loop: the median of the blocks of each."""
+    _, write, read = loop_templates(protocol)
+    packets = [write.packet([2048] * len(IDS)) + read.request]
+    blocks: dict[str, list[dict[str, float]]] = {"on_the_port": [], "sleep_first": []}
+    block = max(1, loops // 6)
+    with serial.Serial(path, BAUD, timeout=0) as ser:
+        for k in range(12):
+            name = ("on_the_port", "sleep_first")[(k + k // 2) % 2]  # ABBA order
+            once = port_wait(
+                ser.fd, packets, read.reply_size, wait_s=0.005, sleep_first=name == "sleep_first"
+            )
+            for _ in range(20):
+                once()
+            cpu0, t0 = cpu_times(), time.perf_counter()
+            failed = sum(not once() for _ in range(block))
+            wall = time.perf_counter() - t0
+            figures = cpu_figures(cpu0, wall, block)
+            blocks[name].append({"rate_hz": block / wall, "failed_loops": failed, **figures})
+    keys = ("rate_hz", "client_cpu_us_per_loop", "context_switches_per_loop")
+    return {name: {key: statistics.median(b[key] for b in bs) for key in keys}
+            | {"failed_loops": sum(b["failed_loops"] for b in bs)}
+            for name, bs in blocks.items()}  # fmt: skip
 
 
 def packet_code_us(protocol: str, reps: int = 20000) -> float:
@@ -583,6 +644,7 @@ def run_protocol(protocol: str, loops: int) -> dict[str, Any]:
             protocol, sim.path, loops, combined=True, wait_s=deadline_s
         )
         out["io_floor_at_deadline"]["wait_ms"] = deadline_s * 1e3
+        out["io_floor_sleep_first"] = sleep_first_blocks(protocol, sim.path, loops)
         out["separate_calls"]["io_floor"] = io_floor(protocol, sim.path, loops, combined=False)
     out["cpu_breakdown_us_per_loop"] = {
         "total": out["client_cpu_us_per_loop"],
@@ -673,7 +735,15 @@ def report(run: dict[str, Any]) -> None:
             print(f"{'alternate':>9}: {inter['rounds']} blocks of {inter['loops_per_block']}: "
                   f"this bus {' '.join(f'{x:.0f}' for x in mine)} us/loop, rustypot "
                   f"{' '.join(f'{x:.0f}' for x in theirs)}; medians "
-                  f"{inter['median_ratio']:.2f}x")  # fmt: skip
+                  f"{inter['median_ratio']:.2f}x; switches/loop "
+                  f"{inter['context_switches_per_loop']['this_bus']:.1f} against "
+                  f"{inter['context_switches_per_loop']['rustypot']:.1f}")  # fmt: skip
+        sf = r["io_floor_sleep_first"]
+        print(f"{'waits':>9}: bare loop, alternating blocks: " + "; ".join(
+            f"{name.replace('_', ' ')} {f['rate_hz']:.0f} Hz, "
+            f"{f['client_cpu_us_per_loop']:.0f} us/loop, "
+            f"{f['context_switches_per_loop']:.1f} switches/loop" for name, f in sf.items()
+        ))  # fmt: skip
         fs = r["fresh_starts"]
         print(f"{'fresh':>9}: first write max {fs['first_write_max_ms']:.1f} ms over "
               f"{fs['starts']} starts, {fs['failed']} failed")  # fmt: skip

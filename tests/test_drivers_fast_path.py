@@ -654,9 +654,11 @@ def test_importing_the_drivers_does_not_import_numba() -> None:
 def test_compiled_ticks_on_the_wire_hand_their_samples_over_in_batches(protocol: str) -> None:
     """On the wire-timed emulator (replies no sooner than the wire allows) the ticks
     take their steady case: no flush, the reply timer's samples handed over every
-    ``N_SAMPLES`` ticks, each tick one transaction; an SDK transaction in between
-    sends the next tick through the full set-up again, and it is still right."""
-    from robot_ik.drivers.control_tick import N_SAMPLES
+    ``N_SAMPLES`` ticks, each tick one transaction and one ``read`` of the whole reply
+    (Feetech's 6 status packets arrive one receive each; the wait ends only when all
+    are in, VMIN at the reply size); an SDK transaction in between sends the next tick
+    through the full set-up again, and it is still right."""
+    from robot_ik.drivers.control_tick import I_NREAD, N_SAMPLES
     from robot_ik.drivers.sim.emulator import EmulatorConfig, SimBus
 
     servos = tuple((i, MODEL[protocol], 2048.0) for i in IDS)
@@ -670,6 +672,7 @@ def test_compiled_ticks_on_the_wire_hand_their_samples_over_in_batches(protocol:
         for k in range(N_SAMPLES + 1):
             assert bus.tick(plan, goals).tolist() == [2048] * len(IDS)
             assert plan.port is port and not port.stray_input, f"tick {k}"
+            assert plan.ints[I_NREAD] == plan.reply_size, f"tick {k}"
         assert bus.reply_timer.samples == before + N_SAMPLES
         assert bus.stats.transactions == N_SAMPLES + 1 and bus.stats.retries == 0
         assert bus.read_one("Present_Position", 3) == 2048  # through the SDK
