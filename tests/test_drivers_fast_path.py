@@ -306,7 +306,11 @@ def test_write_read_sends_both_packets_and_reads_the_replies(protocol: str, run:
     assert chain.requests == [0x83, read_instruction(protocol)] * 2
     assert chain.params[0] == goal_params(protocol, GOALS)
     assert bus.stats.transactions == 2 and bus.stats.retries == 0
-    assert bus.reply_timer.samples == 2
+    # one sample a clean reply: taken at once when the reply came sooner than the wire
+    # allows (the scripted chain answers at once), else still in the tick plan's batch of 8
+    # (a loaded host answers later; asserting on the taken ones alone failed there)
+    ticks = bus._position_ticks.values()  # type: ignore[attr-defined]
+    assert bus.reply_timer.samples + sum(int(t.ints[I_SAMPLES]) for t in ticks) == 2
 
 
 def test_write_read_noise_is_retried_whole(protocol: str, run: Run) -> None:
@@ -431,7 +435,7 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from robot_ik.drivers import tick_kernel  # noqa: E402
-from robot_ik.drivers.control_tick import S_DRY, TickPlan  # noqa: E402
+from robot_ik.drivers.control_tick import I_SAMPLES, S_DRY, TickPlan  # noqa: E402
 from robot_ik.drivers.sync_packets import SyncReadTemplate, SyncWriteTemplate  # noqa: E402
 
 
@@ -516,7 +520,10 @@ def test_the_compiled_tick_takes_a_clean_chain(protocol: str, run: Run) -> None:
     assert chain.requests == [0x83, read_instruction(protocol)] * 2
     assert chain.params[0] == goal_params(protocol, GOALS)
     assert bus.stats.transactions == 2 and bus.stats.retries == 0
-    assert bus.reply_timer.samples == 2
+    # one sample a clean reply: taken at once when the reply came sooner than the wire
+    # allows (the scripted chain answers at once), else still in the plan's batch of 8
+    # (a loaded host answers later; asserting on the taken ones alone failed there)
+    assert bus.reply_timer.samples + int(plan.ints[I_SAMPLES]) == 2
 
 
 def test_the_compiled_tick_hands_noise_to_the_python_path(protocol: str, run: Run) -> None:
