@@ -124,6 +124,9 @@ def browser_page(served: Served, tmp_path: Path) -> Iterator[Any]:
         )
         try:
             page = browser.new_page()
+            # every call (goto, screenshot, inner_text) waits as long as the test's waits: a
+            # software-WebGL screenshot on a loaded 2-core host once took longer than 30 s
+            page.set_default_timeout(TIMEOUT * 1000)
             served.check_alive()
             try:
                 page.goto(served.url)
