@@ -71,7 +71,10 @@ from robot_ik.robot import Robot  # noqa: E402
 from robot_ik.rotations import quat_to_matrix  # noqa: E402
 from robot_ik.stream import StreamFrame  # noqa: E402
 from robot_ik.stream.replay import frames_from_motion  # noqa: E402
-from robot_ik.teleop.tracked_points import TrackedPointsTargeter  # noqa: E402
+from robot_ik.teleop.tracked_points import (  # noqa: E402
+    TrackedPointsTargeter,
+    streamed_targets,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = Path(os.environ.get("ROBOT_IK_DATA", str(REPO.parent / "shared" / "data"))) / "mocap"
@@ -175,6 +178,7 @@ class Setting:
     match_weight: float = 0.0
     match_k: int = 10
     match_lags: tuple[int, ...] = ()
+    match_source: str = "retarget"  # or "teleop": the teleop path's targets as features
 
     @property
     def key(self) -> str:
@@ -185,6 +189,8 @@ class Setting:
             out += f" wd={self.dynamics_weight} noise={self.process_noise}"
         if self.method.endswith("+match"):
             out += f" wm={self.match_weight} k={self.match_k} lags={list(self.match_lags)}"
+        if self.match_source != "retarget":
+            out += f" points={self.match_source}"
         return out
 
     def fit(
@@ -194,7 +200,10 @@ class Setting:
         every: int,
         *,
         frame_time: float | None = None,
+        points: list[np.ndarray] | None = None,
     ) -> StylePrior | None:
+        """The setting's prior of ``examples``; ``points``: each clip's tracked points
+        (needed with ``match_source="teleop"``)."""
         base = self.method.split("+")[0]
         if base == "plain":
             return None
@@ -207,6 +216,10 @@ class Setting:
                 "match_k": self.match_k,
                 "match_lags": self.match_lags,
             }
+            if self.match_source == "teleop":
+                if points is None:
+                    raise ValueError("a teleop-source matching needs each clip's points")
+                temporal["match_points"] = points
         if base == "pca":
             return StylePrior.fit(
                 examples,
@@ -239,6 +252,7 @@ class Setting:
             self.process_noise,
             self.match_k,
             self.match_lags,
+            self.match_source,
         )
 
 
@@ -262,6 +276,20 @@ GRIDS = {
         for w in STYLE_WEIGHTS[1:3]
     ),
 }
+# the same matching learned from the teleop path's own targets of the examples
+GRIDS["pca+match/teleop"] = tuple(
+    Setting(
+        "pca+match",
+        s.weight,
+        variance_kept=s.variance_kept,
+        match_weight=s.match_weight,
+        match_k=s.match_k,
+        match_lags=s.match_lags,
+        match_source="teleop",
+    )
+    for s in GRIDS["pca+match"]
+)
+SPARSE_METHODS = ("plain", "pca", "sgplvm", "pca+lds", "pca+match")
 
 
 def evaluate(
@@ -413,7 +441,8 @@ def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -
     Qm = full_retarget(robot, mirror_motion(train))[0]
     Qte, cal = full_retarget(robot, test_clip)
     out: dict[str, Any] = {"train": train_clip, "test": test_clip, "train_frames": 2 * len(Q)}
-    for name, grid in GRIDS.items():
+    for name in SPARSE_METHODS:
+        grid = GRIDS[name]
         out[name] = method_case(robot, grid, (Q, Qm, cal_train), (Qte, cal), every=every)
     out["likelihood_shift"] = likelihood_shift(robot, Q, Qm, Qte)
     for name in ("pca", "pca+match"):
@@ -421,13 +450,13 @@ def sparse_case(every: int, *, train_clip: str = TRAIN, test_clip: str = TEST) -
         out[f"{name}_hindsight"] = hindsight(robot, [Q, Qm], Qte, cal, chosen, every=every)
     # against plain IK at its cross-validated weight, and at its best weight in hindsight
     plain_best = min(out["plain"]["test_error_mm_by_setting"].values())
-    for name in sorted(GRIDS.keys() - {"plain"}):
+    for name in SPARSE_METHODS[1:]:
         out[f"{name}_ratio"] = out[name]["body_error_mm"] / out["plain"]["body_error_mm"]
         out[f"{name}_ratio_vs_best_plain"] = out[name]["body_error_mm"] / plain_best
     return out
 
 
-TELEOP_METHODS = ("plain", "pca", "sgplvm", "pca+match")
+TELEOP_METHODS = ("plain", "pca", "sgplvm", "pca+match", "pca+match/teleop")
 
 
 def streamed_points(motion: Motion) -> tuple[Any, Any]:
@@ -492,15 +521,16 @@ def teleop_evaluate(
     frame_time: float,
     reference: StreamFrame | None,
     reference_q: np.ndarray | None = None,
+    points: list[np.ndarray] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """:func:`teleop_track` at every setting of ``grid`` (priors of ``examples``, whose
-    frame period is ``frame_time`` [s])."""
+    frame period is ``frame_time`` [s]; ``points``: their teleop targets)."""
     priors: dict[tuple[object, ...], StylePrior | None] = {}
     out = {}
     for s in grid:
         if s.prior_key() not in priors:
             # a stream of every frame; the lags as times (learn-prior's default)
-            priors[s.prior_key()] = s.fit(robot, examples, 1, frame_time=frame_time)
+            priors[s.prior_key()] = s.fit(robot, examples, 1, frame_time=frame_time, points=points)
         out[s.key] = teleop_track(
             robot,
             frames,
@@ -513,17 +543,39 @@ def teleop_evaluate(
     return out
 
 
+def teleop_targets(
+    robot: Robot, frames: list[StreamFrame], Q: np.ndarray, parts: list[tuple[int, int]]
+) -> list[np.ndarray]:
+    """The teleop path's targets of the three points for each part ``[a, b)`` of a
+    whole-skeleton stream, each part streamed alone from its own first frame (the full
+    retarget's pose there as the reference pose), so no target sees another part."""
+    mapping = bundled_mapping(robot.name)
+    return [
+        streamed_targets(robot, mapping, POINTS, frames[a:b], reference_q=Q[a])
+        for a, b in parts
+        if b > a
+    ]
+
+
 def teleop_cross_validate(
     robot: Robot, grid: tuple[Setting, ...], train: Motion, Q: np.ndarray, Qm: np.ndarray
 ) -> dict[str, float]:
     """Mean error [mm] per setting over ``CV_FOLDS`` held-out parts of the training clip,
     each streamed from its first frame (the whole skeleton of that frame and the full
-    retarget's pose there as the reference: a part starts mid-walk, not in a T-pose)."""
+    retarget's pose there as the reference: a part starts mid-walk, not in a T-pose);
+    a teleop-source matching learns from the other parts, each streamed alone."""
     full, points = streamed_points(train)
+    full_m = list(frames_from_motion(mirror_motion(train)))
+    teleop = any(s.match_source == "teleop" for s in grid)
     cuts = np.linspace(0, len(Q), CV_FOLDS + 1).astype(int)
     errors: dict[str, list[float]] = {s.key: [] for s in grid}
     for a, b in itertools.pairwise(cuts):
         clips = [c for c in (Q[:a], Q[b:], Qm[:a], Qm[b:]) if len(c)]
+        parts = [(0, a), (b, len(Q))]
+        targets = None
+        if teleop:
+            targets = teleop_targets(robot, list(full), Q, parts)
+            targets += teleop_targets(robot, full_m, Qm, parts)
         runs = teleop_evaluate(
             robot,
             grid,
@@ -533,6 +585,7 @@ def teleop_cross_validate(
             frame_time=train.frame_time,
             reference=full[a],
             reference_q=Q[a],
+            points=targets,
         )
         for k, r in runs.items():
             errors[k].append(r["body_error_base_relative_mm"])
@@ -553,15 +606,25 @@ def teleop_case(*, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, 
     Qte = full_retarget(robot, test)[0]
     full, stream = streamed_points(test)
     frames = list(stream)
+    whole = [(0, len(Q))]
+    targets = teleop_targets(robot, list(frames_from_motion(train)), Q, whole)
+    targets += teleop_targets(robot, list(frames_from_motion(mirror_motion(train))), Qm, whole)
     out: dict[str, Any] = {"train": train_clip, "test": test_clip, "stream_hz": full.rate}
     for name in TELEOP_METHODS:
         grid = GRIDS[name]
         cv = teleop_cross_validate(robot, grid, train, Q, Qm)
         chosen = next(s for s in grid if s.key == min(cv, key=lambda k: cv[k]))
         runs = teleop_evaluate(
-            robot, grid, [Q, Qm], frames, Qte, frame_time=train.frame_time, reference=full[0]
+            robot,
+            grid,
+            [Q, Qm],
+            frames,
+            Qte,
+            frame_time=train.frame_time,
+            reference=full[0],
+            points=targets,
         )
-        prior = chosen.fit(robot, [Q, Qm], 1, frame_time=train.frame_time)
+        prior = chosen.fit(robot, [Q, Qm], 1, frame_time=train.frame_time, points=targets)
         bare = teleop_track(robot, frames, Qte, chosen, prior, reference=None)
         out[name] = runs[chosen.key] | {
             "setting": chosen.key,

@@ -14,6 +14,7 @@ from robot_ik.errors import InputError
 
 if TYPE_CHECKING:
     from robot_ik.retarget.trajectory import Trajectory
+    from robot_ik.robot import Robot
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -23,11 +24,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="learn a pose prior (style-based IK) from retargeted trajectories",
         description=(
             "Learn a pose prior (Grochow et al. 2004) from the frames of one or more "
-            "trajectory .npz files of one robot; use it with `robot-ik retarget --sparse "
-            "head,hands --prior FILE`."
+            "trajectory .npz files of one robot, or of BVH clips retargeted fully here "
+            "(--from-clip); use it with `robot-ik retarget --sparse head,hands --prior "
+            "FILE`, or, learned --for teleop, with `robot-ik teleop --sparse head,hands "
+            "--prior FILE --calibrate-from CLIP`."
         ),
     )
-    p.add_argument("trajectories", nargs="+", help="trajectory .npz files (robot-ik retarget)")
+    p.add_argument("trajectories", nargs="*", help="trajectory .npz files (robot-ik retarget)")
+    p.add_argument(
+        "--from-clip",
+        action="append",
+        default=[],
+        metavar="CLIP",
+        help="a BVH clip to retarget fully onto --robot as examples (repeatable; "
+        "instead of trajectories)",
+    )
+    p.add_argument("--robot", default=None, help="with --from-clip: bundled model name")
+    p.add_argument("--map", dest="map_file", default=None, help="with --from-clip: mapping TOML")
+    p.add_argument(
+        "--mirror",
+        action="store_true",
+        help="with --from-clip: also each clip's left/right mirror image",
+    )
+    p.add_argument(
+        "--for",
+        dest="path",
+        default="retarget",
+        choices=("retarget", "teleop"),
+        help="which path's tracked points the matching compares (retarget): teleop "
+        "streams each clip's --match points through the three-point teleop targeter "
+        "(needs --from-clip; --match is then teleop's --sparse spec, e.g. head,hands)",
+    )
     p.add_argument("--out", required=True, help="prior .npz to write")
     p.add_argument("--method", default="pca", choices=("pca", "sgplvm"), help="model (pca)")
     p.add_argument("--components", type=int, default=None, help="PCA components (auto)")
@@ -79,15 +106,26 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
     from robot_ik.retarget.trajectory import Trajectory
     from robot_ik.robot import Robot
 
-    trajs = [Trajectory.load(p) for p in args.trajectories]
-    names = {t.robot for t in trajs}
-    if len(names) != 1:
-        raise InputError(f"the trajectories are of several robots ({', '.join(sorted(names))})")
     if int(args.every) < 1:
         raise InputError(f"--every must be >= 1, got {args.every}")
-    robot = Robot.load(names.pop())
-    examples = [t.configurations(robot)[:: int(args.every)] for t in trajs]
+    if bool(args.trajectories) == bool(args.from_clip):
+        raise InputError("give trajectory .npz files or --from-clip CLIP (one of the two)")
     match_frames, match_lags, match_k = _match_options(args)
+    points = None
+    frame_time: float | None
+    if args.from_clip:
+        robot, examples, points, frame_time, match_frames = _clip_examples(args, match_frames)
+    else:
+        if args.path == "teleop":
+            raise InputError("--for teleop learns from clips: give --from-clip CLIP.bvh")
+        trajs = [Trajectory.load(p) for p in args.trajectories]
+        names = {t.robot for t in trajs}
+        if len(names) != 1:
+            robots = ", ".join(sorted(names))
+            raise InputError(f"the trajectories are of several robots ({robots})")
+        robot = Robot.load(names.pop())
+        examples = [t.configurations(robot)[:: int(args.every)] for t in trajs]
+        frame_time = _frame_time(trajs, int(args.every))
     t0 = time.perf_counter()
     prior = StylePrior.fit(
         examples,
@@ -101,7 +139,8 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         match_frames=match_frames,
         match_lags=match_lags,
         match_k=match_k,
-        frame_time=_frame_time(trajs, int(args.every)),
+        frame_time=frame_time,
+        match_points=points,
     )
     seconds = time.perf_counter() - t0
     out = prior.save(args.out)
@@ -112,11 +151,54 @@ def _cmd_learn_prior(args: argparse.Namespace) -> int:
         "features": prior.num_features,
         "dynamics_order": prior.dynamics_order,
         "match_frames": ",".join(prior.match_frames),
+        "for": args.path,
         "seconds": seconds,
         "out": str(out),
     }
     print_summary(summary, as_json=args.json)
     return 0
+
+
+def _clip_examples(
+    args: argparse.Namespace, match: list[str]
+) -> tuple[Robot, list[np.ndarray], list[np.ndarray] | None, float, list[str]]:
+    """The examples of ``--from-clip`` clips (and their mirror images with
+    ``--mirror``): the robot, each clip's full retarget, with ``--for teleop`` each
+    clip's teleop targets of the ``--match`` points, the frame period [s] and the
+    robot frames the matching reads."""
+    from pathlib import Path
+
+    from robot_ik.mocap import read_bvh
+    from robot_ik.mocap.augment import mirror_motion
+    from robot_ik.retarget.pipeline import mapping_for
+    from robot_ik.retarget.sparse import sparse_frames
+    from robot_ik.robot import load_robot
+    from robot_ik.teleop.tracked_points import full_retarget, teleop_examples
+
+    if args.robot is None:
+        raise InputError("--from-clip needs --robot NAME (the robot to retarget onto)")
+    if args.path == "teleop" and not match:
+        raise InputError("--for teleop learns a matching: give --match, e.g. head,hands")
+    robot = load_robot(args.robot)
+    paths = [Path(c) for c in args.from_clip]
+    bad = [str(c) for c in paths if c.suffix.lower() != ".bvh" or not c.is_file()]
+    if bad:
+        raise InputError(f"--from-clip takes existing .bvh files; not one: {', '.join(bad)}")
+    mapping = mapping_for(robot, args.map_file, paths[0])
+    motions = [read_bvh(c) for c in paths]
+    if args.mirror:
+        motions += [mirror_motion(m) for m in motions]
+    every = int(args.every)
+    if args.path == "teleop":
+        tracked = sparse_frames(mapping, ",".join(match))
+        pairs = [teleop_examples(robot, mapping, m, tracked) for m in motions]
+        examples = [q[::every] for q, _ in pairs]
+        points: list[np.ndarray] | None = [p[::every] for _, p in pairs]
+        match = [mapping.keypoint(k).frame for k in tracked]
+    else:
+        examples = [full_retarget(robot, mapping, m)[::every] for m in motions]
+        points = None
+    return robot, examples, points, float(motions[0].frame_time) * every, match
 
 
 def _frame_time(trajs: list[Trajectory], every: int) -> float | None:

@@ -700,8 +700,11 @@ def _fit_match(
     k: int,
     floor: float,
     frame_time: float | None = None,
+    points: Sequence[FloatArray] | None = None,
 ) -> _PointMatch:
-    """The matching model of the example clips (configurations and their features)."""
+    """The matching model of the example clips (configurations and their features);
+    ``points``: each clip's tracked points (F, K, 3) [m] (default: the clip's poses'
+    ``frames`` positions)."""
     if frame_time is not None and not (math.isfinite(frame_time) and frame_time > 0):
         raise InputError(f"frame_time must be a positive number [s]; got {frame_time!r}")
     if len(frames) < 3:
@@ -712,7 +715,10 @@ def _fit_match(
         raise InputError(f"match_k, step and lags must be >= 1; got {k}, {step}, {list(lags)}")
     X, clip_of = [], []
     for c_i, c in enumerate(clips):
-        P = np.array([[robot.frame_pose(q, f)[0] for f in frames] for q in c])
+        if points is None:
+            P = np.array([[robot.frame_pose(q, f)[0] for f in frames] for q in c])
+        else:
+            P = _checked_points(points[c_i], len(c), len(frames), c_i)
         for t in range(len(c)):
             hist = [P[max(t - g * step, 0)] for g in range(max(lags, default=0), -1, -1)]
             X.append(_point_features(hist, lags))
@@ -732,6 +738,17 @@ def _fit_match(
     Ea = np.array(E)
     noise = Ea.T @ Ea / len(Ea) + floor * np.eye(Y.shape[1])
     return _match_model(frames, lags, step, k, m.X, x_mean, x_scale, Y, noise, frame_time or 0.0)
+
+
+def _checked_points(P: ArrayLike, frames: int, k: int, clip: int) -> FloatArray:
+    """A clip's given tracked points as a finite ``(frames, k, 3)`` array."""
+    arr = np.asarray(P, dtype=float)
+    if arr.shape != (frames, k, 3) or not np.isfinite(arr).all():
+        raise InputError(
+            f"match_points of clip {clip} must be finite, shape ({frames}, {k}, 3) (a point "
+            f"per match frame for each example pose); got shape {arr.shape}"
+        )
+    return arr
 
 
 # ----------------------------------------------------------------- the prior
@@ -795,6 +812,7 @@ class StylePrior:
         match_lags: Sequence[int] = (),
         match_k: int = 10,
         frame_time: float | None = None,
+        match_points: Sequence[ArrayLike] | None = None,
     ) -> StylePrior:
         """Learn a prior from example poses.
 
@@ -833,15 +851,27 @@ class StylePrior:
                 times (``lag · frame_step · frame_time`` back), the same window at any
                 stream rate for a :class:`StyleTask` given each frame's timestamp
                 (:meth:`StyleTask.observe`); without it the lags count tracked frames.
+            match_points: for each clip, ``(F, K, 3)`` the tracked points [m] (robot
+                world, ``match_frames`` order) the matching compares for its poses,
+                instead of those frames' positions in the poses: the points a tracking
+                path makes of the same motion, e.g. the targets of three-point teleop
+                (:func:`robot_ik.teleop.tracked_points.teleop_examples`), which are
+                not where the full retarget puts the keypoints.
 
         Raises:
-            InputError: bad examples, too few of them, an unknown method or joint.
+            InputError: bad examples, too few of them, an unknown method or joint,
+                ``match_points`` without ``match_frames`` or not one array per clip.
         """
         if method not in PRIOR_METHODS:
             raise InputError(
                 f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
             )
         clips = _clips(examples, robot)
+        if match_points is not None and (not match_frames or len(match_points) != len(clips)):
+            raise InputError(
+                f"match_points needs match_frames and one array per clip ({len(clips)} "
+                f"clips); got {len(match_points)} arrays, match_frames {list(match_frames)}"
+            )
         prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
         Yc = prior._clip_features(robot, clips)
         Y = np.concatenate(Yc)
@@ -864,6 +894,7 @@ class StylePrior:
                 k=match_k,
                 floor=min_variance,
                 frame_time=frame_time,
+                points=None if match_points is None else [np.asarray(p) for p in match_points],
             )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)

@@ -44,7 +44,7 @@ from __future__ import annotations
 import itertools
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -73,6 +73,7 @@ from robot_ik.stream.frame import loose_name
 
 if TYPE_CHECKING:
     from robot_ik.ik.style import StylePrior
+    from robot_ik.mocap import Motion
     from robot_ik.retarget.calibrate import Calibration
     from robot_ik.retarget.mapping import Keypoint, RetargetMap
     from robot_ik.retarget.retargeter import Retargeter
@@ -467,6 +468,78 @@ def retargeted_reference(
     q = traj.configurations(robot)[0]
     log.info("tracked points: the reference pose is the retarget of stream frame %d", frame.seq)
     return np.asarray(q, dtype=float), cal
+
+
+def streamed_targets(
+    robot: Robot,
+    mapping: RetargetMap,
+    points: tuple[str, ...],
+    frames: Sequence[StreamFrame],
+    *,
+    reference_q: ArrayLike | None = None,
+) -> FloatArray:
+    """``(F, K, 3)`` the target positions [m] a :class:`TrackedPointsTargeter` gives the
+    tracked points of each of ``frames``, with the first frame (whole skeleton, as
+    ``teleop --calibrate-from``) its reference: what three-point teleop makes of a
+    motion, for a prior's matching to learn from (:func:`teleop_examples`).
+
+    Args:
+        robot: the follower.
+        mapping: the retarget mapping whose keypoints the points drive.
+        points: the tracked keypoints, e.g. ``sparse_frames(mapping, "head,hands")``.
+        frames: stream frames, the first with every capture point the mapping reads.
+        reference_q: the robot pose that stands for the first frame (default: the
+            retargeter's solve of it).
+
+    Raises:
+        InputError: no frames, a first frame without the whole skeleton, or a frame
+            lacking a tracked point.
+    """
+    if not frames or not _has_skeleton(mapping, frames[0]):
+        raise InputError(
+            "the tracked points' targets need a first frame with the whole skeleton (the "
+            f"reference frame); got {len(frames)} frames"
+            + (f", the first with {', '.join(frames[0].names[:8])}" if frames else "")
+        )
+    targeter = TrackedPointsTargeter(
+        robot, mapping, points, reference=frames[0], reference_q=reference_q, collisions=False
+    )
+    return np.array([targeter.targets(f)[0] for f in frames])
+
+
+def teleop_examples(
+    robot: Robot, mapping: RetargetMap, motion: Motion, points: tuple[str, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """A clip as examples of a prior for three-point teleop: ``(F, nq)`` its full
+    retarget (the poses) and ``(F, K, 3)`` the targets the teleop path gives its tracked
+    points (:func:`streamed_targets`, the first frame its reference with the full
+    retarget's pose there), for ``StylePrior.fit(..., match_points=)``.
+
+    Raises:
+        InputError: the clip lacks a capture point the mapping reads.
+    """
+    from robot_ik.stream.replay import frames_from_motion
+
+    frames = frames_from_motion(motion)
+    if not frames or not _has_skeleton(mapping, frames[0]):
+        raise InputError(
+            f"clip {motion.source or 'motion'} lacks capture points the {mapping.robot} "
+            "mapping reads; a teleop prior learns from whole-skeleton clips"
+        )
+    Q = full_retarget(robot, mapping, motion)
+    return Q, streamed_targets(robot, mapping, points, frames, reference_q=Q[0])
+
+
+def full_retarget(robot: Robot, mapping: RetargetMap, motion: Motion) -> FloatArray:
+    """``(F, nq)`` the retargeter's configurations of a whole-skeleton clip (calibrated
+    on it with the mapping's reference; the mapping's filter): a prior's examples."""
+    from robot_ik.retarget.calibrate import calibrate
+    from robot_ik.retarget.human import HumanMotion
+    from robot_ik.retarget.retargeter import Retargeter
+
+    human = HumanMotion.from_motion(motion)
+    cal = calibrate(robot, mapping, human)
+    return np.asarray(Retargeter(robot, mapping, cal).retarget(human).configurations(robot))
 
 
 class SparseTargeter:
