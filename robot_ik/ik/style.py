@@ -700,13 +700,18 @@ def _fit_match(
     k: int,
     floor: float,
     frame_time: float | None = None,
-    points: Sequence[FloatArray] | None = None,
+    points: Sequence[ArrayLike] | None = None,
 ) -> _PointMatch:
     """The matching model of the example clips (configurations and their features);
     ``points``: each clip's tracked points (F, K, 3) [m] (default: the clip's poses'
     ``frames`` positions)."""
     if frame_time is not None and not (math.isfinite(frame_time) and frame_time > 0):
         raise InputError(f"frame_time must be a positive number [s]; got {frame_time!r}")
+    if points is not None and (not frames or len(points) != len(clips)):
+        raise InputError(
+            f"match_points needs match_frames and one array per clip ({len(clips)} "
+            f"clips); got {len(points)} arrays, match_frames {list(frames)}"
+        )
     if len(frames) < 3:
         raise InputError(
             f"point matching needs the head and two hands (3 frames); got {list(frames)}"
@@ -851,27 +856,14 @@ class StylePrior:
                 times (``lag · frame_step · frame_time`` back), the same window at any
                 stream rate for a :class:`StyleTask` given each frame's timestamp
                 (:meth:`StyleTask.observe`); without it the lags count tracked frames.
-            match_points: for each clip, ``(F, K, 3)`` the tracked points [m] (robot
-                world, ``match_frames`` order) the matching compares for its poses,
-                instead of those frames' positions in the poses: the points a tracking
-                path makes of the same motion, e.g. the targets of three-point teleop
-                (:func:`robot_ik.teleop.tracked_points.teleop_examples`), which are
-                not where the full retarget puts the keypoints.
+            match_points: per clip, ``(F, K, 3)`` the tracked points [m] the matching
+                compares instead of ``match_frames``' positions in the poses, e.g.
+                teleop's (:func:`~robot_ik.teleop.tracked_points.teleop_examples`).
 
         Raises:
-            InputError: bad examples, too few of them, an unknown method or joint,
-                ``match_points`` without ``match_frames`` or not one array per clip.
+            InputError: bad examples or match_points, an unknown method or joint.
         """
-        if method not in PRIOR_METHODS:
-            raise InputError(
-                f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
-            )
         clips = _clips(examples, robot)
-        if match_points is not None and (not match_frames or len(match_points) != len(clips)):
-            raise InputError(
-                f"match_points needs match_frames and one array per clip ({len(clips)} "
-                f"clips); got {len(match_points)} arrays, match_frames {list(match_frames)}"
-            )
         prior = cls._unfitted(method, robot, _examples(clips, robot), joints, base=base)
         Yc = prior._clip_features(robot, clips)
         Y = np.concatenate(Yc)
@@ -883,7 +875,7 @@ class StylePrior:
                 step=frame_step,
                 process_noise=process_noise,
             )
-        if match_frames:
+        if match_frames or match_points is not None:
             prior._match = _fit_match(
                 robot,
                 clips,
@@ -894,7 +886,7 @@ class StylePrior:
                 k=match_k,
                 floor=min_variance,
                 frame_time=frame_time,
-                points=None if match_points is None else [np.asarray(p) for p in match_points],
+                points=match_points,
             )
         if method == "pca":
             prior._model = _fit_pca(Y, n_components, variance_kept, min_variance)
@@ -922,6 +914,10 @@ class StylePrior:
         base: bool,
     ) -> StylePrior:
         """A prior over ``joints`` with the examples' mean as its reference, no model yet."""
+        if method not in PRIOR_METHODS:
+            raise InputError(
+                f"unknown prior method {method!r}; methods: {', '.join(PRIOR_METHODS)}"
+            )
         chosen = _prior_joints(robot, joints)
         ref = robot.q_neutral
         for jt in chosen:
