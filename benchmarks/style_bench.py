@@ -597,7 +597,8 @@ def teleop_case(*, train_clip: str = TRAIN, test_clip: str = TEST) -> dict[str, 
     them, followed by :class:`TrackedPointsTargeter` with the test clip's first frame
     (whole skeleton, ``--calibrate-from CLIP``) as the reference; beside it the same
     setting with the stream's own first frame as the reference (the robot's reference
-    pose: what the stream alone gives)."""
+    pose: what the stream alone gives). ``pca+match/teleop`` learns its matching from the
+    teleop targets of the training clip and its mirror image (:func:`teleop_targets`)."""
     robot = Robot.load("op3")
     train = read_bvh(DATA / train_clip)
     Q = full_retarget(robot, train)[0]
