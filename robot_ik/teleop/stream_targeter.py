@@ -26,6 +26,7 @@ from robot_ik.rotations import quat_to_matrix
 if TYPE_CHECKING:
     from robot_ik.ik.style import StylePrior
     from robot_ik.retarget.calibrate import Calibration
+    from robot_ik.retarget.human import HumanMotion
     from robot_ik.retarget.mapping import RetargetMap
     from robot_ik.retarget.retargeter import Retargeter
     from robot_ik.stream import StreamFrame
@@ -125,19 +126,9 @@ class StreamTargeter:
 
     def _calibrate_on(self, frame: StreamFrame) -> None:
         from robot_ik.retarget.calibrate import calibrate
-        from robot_ik.retarget.human import HumanMotion
 
-        rot = None
-        if bool(np.all(frame.has_quaternion)):
-            rot = quat_to_matrix(np.asarray(frame.quaternions))[None]
-        human = HumanMotion(
-            names=frame.names,
-            positions=np.asarray(frame.positions)[None],
-            rotations=rot,
-            frame_time=1.0 / 120.0,
-        )
         log.info("calibrating on stream frame %d", frame.seq)
-        self._make(calibrate(self.robot, self.mapping, human, reference="first"))
+        self._make(calibrate(self.robot, self.mapping, frame_motion(frame), reference="first"))
 
     def __call__(self, frame: StreamFrame, q_prev: FloatArray) -> tuple[FloatArray, float]:
         """The wanted configuration for ``frame`` and its IK residual [m]."""
@@ -154,3 +145,20 @@ class StreamTargeter:
             rot = quat_to_matrix(np.asarray(frame.quaternions)[cols])
         q = ret.step(pos, rot, t=float(frame.timestamp))
         return q, float(ret.last_error)
+
+
+def frame_motion(frame: StreamFrame) -> HumanMotion:
+    """One stream frame as a one-frame :class:`~robot_ik.retarget.human.HumanMotion`
+    (its points' positions [m], and their rotations when every point carries one), for
+    calibrating on it or retargeting it."""
+    from robot_ik.retarget.human import HumanMotion
+
+    rot = None
+    if bool(np.all(frame.has_quaternion)):
+        rot = quat_to_matrix(np.asarray(frame.quaternions))[None]
+    return HumanMotion(
+        names=frame.names,
+        positions=np.asarray(frame.positions)[None],
+        rotations=rot,
+        frame_time=1.0 / 120.0,
+    )

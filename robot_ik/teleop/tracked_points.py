@@ -451,18 +451,10 @@ def retargeted_reference(
         ConfigError: the frame lacks capture points the mapping reads.
     """
     from robot_ik.retarget.calibrate import calibrate
-    from robot_ik.retarget.human import HumanMotion
     from robot_ik.retarget.retargeter import Retargeter
+    from robot_ik.teleop.stream_targeter import frame_motion
 
-    rot = None
-    if bool(np.all(frame.has_quaternion)):
-        rot = quat_to_matrix(np.asarray(frame.quaternions))[None]
-    human = HumanMotion(
-        names=frame.names,
-        positions=np.asarray(frame.positions)[None],
-        rotations=rot,
-        frame_time=1.0 / 120.0,
-    )
+    human = frame_motion(frame)
     cal = calibrate(robot, mapping, human, reference="first")
     traj = Retargeter(robot, mapping, cal, filter="none").retarget(human)
     q = traj.configurations(robot)[0]
