@@ -672,7 +672,17 @@ class ServoBus(ABC):
     ) -> tuple[Plan, list[int], list[int]]:
         """The plan, values and wire values of a sync write of ``values`` to a RAM
         register, every value checked (nothing is sent)."""
-        plan = self.plan(register, values)
+        plan = self._loop_write_plan(register, values)
+        ints = [int(values[sid]) for sid in plan.ids]
+        return plan, ints, plan.register.to_wire(ints)
+
+    def _loop_write_plan(self, register: str, ids: Iterable[int]) -> Plan:
+        """The plan of a control loop's sync write of ``register`` on ``ids``.
+
+        Raises:
+            InputError: ``register`` is not a writable RAM register.
+        """
+        plan = self.plan(register, ids)
         reg = plan.register
         if reg.access != "RW" or reg.area is not Area.RAM:
             raise InputError(
@@ -680,8 +690,7 @@ class ServoBus(ABC):
                 f"{'read-only' if reg.access != 'RW' else 'EEPROM'}; a writable RAM "
                 "register (Goal_Position, ...) can"
             )
-        ints = [int(values[sid]) for sid in plan.ids]
-        return plan, ints, reg.to_wire(ints)
+        return plan
 
     def _fast_write_read(
         self, wplan: Plan, wire: list[int], rplan: Plan, *, retry: bool = False

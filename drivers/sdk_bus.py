@@ -42,7 +42,7 @@ from robot_ik.drivers.sync_packets import (
     SyncTemplates,
     SyncWriteTemplate,
 )
-from robot_ik.drivers.tables import Area, Register
+from robot_ik.drivers.tables import Register
 from robot_ik.errors import InputError
 
 
@@ -240,14 +240,8 @@ class SdkPortBus(ServoBus):
         *,
         scale: TickScale | None = None,
     ) -> TickPlan | None:
-        wplan, rplan = self.plan(write_register, ids), self.plan(read_register, ids)
+        wplan, rplan = self._loop_write_plan(write_register, ids), self.plan(read_register, ids)
         reg = wplan.register
-        if reg.access != "RW" or reg.area is not Area.RAM:
-            raise InputError(
-                f"register {write_register} cannot be sync written in a control loop: "
-                f"{'read-only' if reg.access != 'RW' else 'EEPROM'}; a writable RAM "
-                "register (Goal_Position, ...) can"
-            )
         templates = (wplan.fast.write, rplan.fast.read)
         return TickPlan(
             self.protocol, reg, rplan.register, rplan.ids, templates=templates, scale=scale,
