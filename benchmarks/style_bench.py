@@ -66,9 +66,9 @@ from robot_ik.mocap import Motion, figure_from_motion, read_bvh  # noqa: E402
 from robot_ik.mocap.augment import mirror_motion  # noqa: E402
 from robot_ik.retarget import HumanMotion, Retargeter, bundled_mapping, calibrate  # noqa: E402
 from robot_ik.retarget.calibrate import Calibration  # noqa: E402
+from robot_ik.retarget.quality import body_origins_in_base_frame  # noqa: E402
 from robot_ik.retarget.sparse import sparse_tasks  # noqa: E402
 from robot_ik.robot import Robot  # noqa: E402
-from robot_ik.rotations import quat_to_matrix  # noqa: E402
 from robot_ik.stream import StreamFrame  # noqa: E402
 from robot_ik.stream.replay import frames_from_motion  # noqa: E402
 from robot_ik.teleop.tracked_points import (  # noqa: E402
@@ -108,15 +108,6 @@ def body_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.array(robot.data.xpos[1:])
 
 
-def base_relative(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Body origins relative to the base: less its position, turned by minus its heading
-    (its tilt stays in)."""
-    R = quat_to_matrix(q[3:7])
-    yaw = np.arctan2(R[1, 0], R[0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return (body_positions(robot, q) - q[:3]) @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]).T
-
-
 def track(
     robot: Robot, Q: np.ndarray, cal: Calibration, soft: list[Task], *, every: int
 ) -> dict[str, Any]:
@@ -140,7 +131,12 @@ def track(
         q = np.array(res.q)
         advance_tasks(soft, robot, q)
         body.append(np.linalg.norm(body_positions(robot, q) - body_positions(robot, Q[i]), axis=1))
-        rel.append(np.linalg.norm(base_relative(robot, q) - base_relative(robot, Q[i]), axis=1))
+        rel.append(
+            np.linalg.norm(
+                body_origins_in_base_frame(robot, q) - body_origins_in_base_frame(robot, Q[i]),
+                axis=1,
+            )
+        )
         reach.append(res.position_error)
     by_body = np.mean(body, axis=0)
     names = [robot.model.body(b).name for b in range(1, robot.model.nbody)]
@@ -500,7 +496,12 @@ def teleop_track(
         t0 = time.perf_counter()
         q, err = targeter(frame, q)
         times.append(time.perf_counter() - t0)
-        rel.append(np.linalg.norm(base_relative(robot, q) - base_relative(robot, q_true), axis=1))
+        rel.append(
+            np.linalg.norm(
+                body_origins_in_base_frame(robot, q) - body_origins_in_base_frame(robot, q_true),
+                axis=1,
+            )
+        )
         reach.append(err)
     return {
         "frames": len(rel),

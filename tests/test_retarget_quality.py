@@ -17,6 +17,7 @@ from robot_ik.retarget.calibrate import up_axis_matrix
 from robot_ik.retarget.quality import (
     SoleGeometry,
     assess,
+    body_origins_in_base_frame,
     direction_angles,
     limb_segments,
 )
@@ -566,3 +567,31 @@ def test_bundled_lafan1_mappings_take_the_upper_arm_not_the_collar(robot_name: s
     assert len(segs) == 9
     assert segs["left_upper_arm"].human == ("LeftArm", "LeftForeArm")  # LeftShoulder: collar
     assert segs["trunk"].human == ("Hips", "Neck")
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    x=st.floats(-3, 3), y=st.floats(-3, 3), z=st.floats(-0.5, 0.5),
+    yaw=st.floats(-math.pi, math.pi), seed=st.integers(0, 2**16),
+)  # fmt: skip
+def test_body_origins_in_base_frame_forget_where_the_robot_stands_and_faces(
+    figure: Robot, x: float, y: float, z: float, yaw: float, seed: int
+) -> None:
+    """A pose moved anywhere and turned about the vertical gives the same body origins
+    in its base frame; a tilt of the base does not cancel."""
+    q = figure.random_q(np.random.default_rng(seed))
+    q[:3] = 0.0
+    q[3:7] = matrix_to_quat(quat_to_matrix(q[3:7]))
+    ref = body_origins_in_base_frame(figure, q)
+    c, s = math.cos(yaw), math.sin(yaw)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    moved = q.copy()
+    moved[:3] = [x, y, z]
+    moved[3:7] = matrix_to_quat(turn @ quat_to_matrix(q[3:7]))
+    np.testing.assert_allclose(body_origins_in_base_frame(figure, moved), ref, atol=1e-9)
+    R = quat_to_matrix(q[3:7])
+    heading = math.atan2(R[1, 0], R[0, 0])
+    untilted = q.copy()
+    untilted[3:7] = [math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2)]
+    if np.linalg.norm(R[:, 2] - [0.0, 0.0, 1.0]) > 0.1:  # a tilted base
+        assert not np.allclose(body_origins_in_base_frame(figure, untilted), ref, atol=1e-3)

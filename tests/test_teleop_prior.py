@@ -13,6 +13,7 @@ import pytest
 from robot_ik import InputError, Robot, read_bvh
 from robot_ik.ik import StylePrior
 from robot_ik.retarget import bundled_mapping
+from robot_ik.retarget.quality import body_origins_in_base_frame
 from robot_ik.retarget.sparse import sparse_frames
 from robot_ik.stream.replay import frames_from_motion
 from robot_ik.teleop.tracked_points import (
@@ -59,18 +60,6 @@ def test_the_features_are_the_targeters_points(op3: Robot, short_clip: object) -
         np.testing.assert_allclose(prior.match_pose([P[t]]), prior.features(op3, Q[t]))
 
 
-def _base_relative(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Body origins less the base position, turned by minus the base heading [m]."""
-    from robot_ik.rotations import quat_to_matrix
-
-    robot.forward(q)
-    R = quat_to_matrix(q[3:7])
-    c, s = R[0, 0], R[1, 0]
-    n = float(np.hypot(c, s))
-    yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, n]]) / n
-    return (np.array(robot.data.xpos[1:]) - q[:3]) @ yaw.T
-
-
 def test_a_teleop_prior_beats_plain_ik_on_the_teleop_path(mocap_dir: Path, op3: Robot) -> None:
     """A matching prior learned from 131_01's (and its mirror image's) teleop targets
     follows 02_01's body on the three-point path nearer the full retarget than plain IK
@@ -103,7 +92,10 @@ def test_a_teleop_prior_beats_plain_ik_on_the_teleop_path(mocap_dir: Path, op3: 
         for k in range(240):
             q, _ = targeter(stream[k], q)
             body.append(
-                np.linalg.norm(_base_relative(op3, q) - _base_relative(op3, truth[k]), axis=1)
+                np.linalg.norm(
+                    body_origins_in_base_frame(op3, q) - body_origins_in_base_frame(op3, truth[k]),
+                    axis=1,
+                )
             )
         errors[name] = float(np.mean(body))
     assert errors["prior"] < 0.95 * errors["plain"], errors

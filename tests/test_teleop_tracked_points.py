@@ -19,6 +19,7 @@ import pytest
 
 from robot_ik import InputError, Robot, read_bvh
 from robot_ik.retarget import bundled_mapping
+from robot_ik.retarget.quality import body_origins_in_base_frame
 from robot_ik.retarget.sparse import sparse_frames
 from robot_ik.retarget.trajectory import Trajectory
 from robot_ik.stream import StreamFrame, encode
@@ -251,18 +252,6 @@ def test_sender_to_teleop_with_three_points_only(mocap_dir: Path, tmp_path: Path
     assert np.all(np.isfinite(r.q))
 
 
-def _base_relative(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Body origins less the base position, turned by minus the base heading [m]."""
-    from robot_ik.rotations import quat_to_matrix
-
-    robot.forward(q)
-    R = quat_to_matrix(q[3:7])
-    c, s = R[0, 0], R[1, 0]
-    n = float(np.hypot(c, s))
-    yaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, n]]) / n
-    return (np.array(robot.data.xpos[1:]) - q[:3]) @ yaw.T
-
-
 def test_a_skeleton_reference_lets_a_prior_of_full_retargets_beat_plain_ik(
     mocap_dir: Path, walk: ClipSource, op3: Robot
 ) -> None:
@@ -303,7 +292,10 @@ def test_a_skeleton_reference_lets_a_prior_of_full_retargets_beat_plain_ik(
         for k in range(0, 240):
             q, _ = targeter(walk[k], q)
             body.append(
-                np.linalg.norm(_base_relative(op3, q) - _base_relative(op3, truth[k]), axis=1)
+                np.linalg.norm(
+                    body_origins_in_base_frame(op3, q) - body_origins_in_base_frame(op3, truth[k]),
+                    axis=1,
+                )
             )
         errors[name] = float(np.mean(body))
     assert errors["prior"] < 0.8 * errors["plain"], errors

@@ -51,6 +51,7 @@ from robot_ik.retarget.human import HumanMotion
 from robot_ik.retarget.mapping import RetargetMap
 from robot_ik.retarget.trajectory import Flag, Trajectory
 from robot_ik.robot import Robot
+from robot_ik.rotations import quat_to_matrix
 
 if TYPE_CHECKING:
     from robot_ik.retarget.calibrate import Calibration
@@ -64,6 +65,7 @@ __all__ = [
     "Segment",
     "SoleGeometry",
     "assess",
+    "body_origins_in_base_frame",
     "direction_angles",
     "limb_segments",
     "planted_feet",
@@ -224,6 +226,18 @@ def _side_and_base(name: str) -> tuple[str | None, str]:
     if len(low) > 1 and low[0] in "lr" and low[1:] in _ROLES:
         return ("left" if low[0] == "l" else "right"), low[1:]
     return None, low
+
+
+def body_origins_in_base_frame(robot: Robot, q: ArrayLike) -> FloatArray:
+    """Every body origin but the world's ``(B, 3)`` [m] of a free-base pose ``q`` (nq,),
+    less the base position and turned by minus the base's heading (its tilt stays in):
+    two poses compared so say how the bodies stand, not where the robot stands or faces.
+    Leaves ``robot.data`` at ``q``."""
+    q = np.asarray(q, dtype=float)
+    robot.forward(q)
+    R = quat_to_matrix(q[3:7])
+    turn = yaw_matrix(-math.atan2(R[1, 0], R[0, 0]))
+    return np.asarray((np.array(robot.data.xpos[1:]) - q[:3]) @ turn.T)
 
 
 def direction_angles(a: ArrayLike, b: ArrayLike) -> FloatArray:
