@@ -63,6 +63,7 @@ Run: ``.venv/bin/python benchmarks/bus_bench.py [--loops 2000]``; writes
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -270,8 +271,9 @@ def raw_sdk(protocol: str, path: str, sim: SimBus, loops: int) -> dict[str, Any]
         port.closePort()
 
 
-def rustypot_loop(protocol: str, path: str, loops: int) -> dict[str, Any] | None:
-    """The same loop through rustypot (None where it is not installed)."""
+def rustypot_bus(protocol: str, path: str) -> Any:
+    """A rustypot bus of the six servos on ``path`` at 1 Mbaud with a 50 ms read timeout
+    (LeRobot 0.7's setting), for a ``with``; None where rustypot is not installed."""
     try:
         import rustypot
     except ImportError:
@@ -279,8 +281,15 @@ def rustypot_loop(protocol: str, path: str, loops: int) -> dict[str, Any] | None
     controller = (
         rustypot.Sts3215PyController if protocol == "feetech" else rustypot.Xl330PyController
     )
-    motors = dict.fromkeys(IDS, controller.definition())
-    with rustypot.Bus(path, BAUD, 0.05, motors) as bus:
+    return rustypot.Bus(path, BAUD, 0.05, dict.fromkeys(IDS, controller.definition()))
+
+
+def rustypot_loop(protocol: str, path: str, loops: int) -> dict[str, Any] | None:
+    """The same loop through rustypot (None where it is not installed)."""
+    bus = rustypot_bus(protocol, path)
+    if bus is None:
+        return None
+    with bus:
 
         def once(k: int) -> bool:
             try:
@@ -316,14 +325,8 @@ def interleaved(
     load; the client's CPU per loop of each block and the ratio of the medians. None
     where rustypot is not installed. Between blocks the bus's port is marked as
     touched (rustypot set the terminal's attributes), so its next tick sets it up again."""
-    try:
-        import rustypot
-    except ImportError:
+    if importlib.util.find_spec("rustypot") is None:
         return None
-    controller = (
-        rustypot.Sts3215PyController if protocol == "feetech" else rustypot.Xl330PyController
-    )
-    motors = dict.fromkeys(IDS, controller.definition())
     teleop, block = joint_loop(protocol, bus), max(1, loops // rounds)
     port = bus._port  # type: ignore[attr-defined]
     ours: list[float] = []
@@ -342,7 +345,7 @@ def interleaved(
         switches["this_bus"].append(figures["context_switches_per_loop"])
         time.sleep(0.01)  # nothing of the bus's last tick still on the way
         termios.tcflush(port.descriptor(), termios.TCIFLUSH)
-        with rustypot.Bus(bus.port, BAUD, 0.05, motors) as rb:
+        with rustypot_bus(protocol, bus.port) as rb:
             failed = 0
             for k in range(20 + block):
                 if k == 20:
